@@ -1,0 +1,303 @@
+//! Controllers behind one interface: the paper's adaptive switched controller (11)-(19) and the
+//! baseline of reference [34]. More can be added by implementing [`Controller`] and adding a
+//! variant to [`AnyController`] (enum dispatch keeps the tick free of allocation and indirection).
+
+use crate::math::{sgn, Vector};
+use crate::robot::Robot;
+use crate::saturation;
+
+/// What a controller sees at a tick: its own state and the delayed remote sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation<const N: usize> {
+    /// Time since the session started (s).
+    pub t: f64,
+    pub q: Vector<N>,
+    pub qd: Vector<N>,
+    /// The delayed remote sample `q_l(t - T_l(t))`, `qdot_l(t - T_l(t))`.
+    pub remote_q: Vector<N>,
+    pub remote_qd: Vector<N>,
+}
+
+impl<const N: usize> Observation<N> {
+    /// `e = q - q_l`.
+    pub fn error(&self) -> Vector<N> {
+        self.q - self.remote_q
+    }
+    /// `e_v = qdot - qdot_l`.
+    pub fn velocity_error(&self) -> Vector<N> {
+        self.qd - self.remote_qd
+    }
+}
+
+/// A torque command: the generalized torque before the actuator model, and the applied torque
+/// (`|tau| <= tau_M` always).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command<const N: usize> {
+    pub taubar: Vector<N>,
+    pub tau: Vector<N>,
+}
+
+/// The internal state a controller exposes for logging.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Diagnostics {
+    /// Adaptive estimates `w1`, `w2` (0 for controllers without them).
+    pub w1: f64,
+    pub w2: f64,
+    /// Euclidean norm of the filter state `y` (0 without a filter).
+    pub y_norm: f64,
+}
+
+/// A bilateral controller for one side. A tick is `command` (torque from the observation), then
+/// the plant's acceleration under that torque, then `update` (internal state over `dt`).
+pub trait Controller<const N: usize> {
+    /// The torque for this tick. Must not change the internal state.
+    fn command(&self, obs: &Observation<N>) -> Command<N>;
+    /// Advance the internal state, given the measured acceleration under the torque of `command`.
+    fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64);
+    /// Back to the initial state (filter reset).
+    fn reset(&mut self);
+    fn diagnostics(&self) -> Diagnostics;
+}
+
+/// Gains of the paper's controller for one side (Section V; MODEL.md section 4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperGains {
+    pub k1: f64,
+    pub k2: f64,
+    /// `K3 = [k3_1 I, k3_2 I, k3_3 I, k3_4 I]` (n x 4n); the paper uses 0.01 for all four.
+    pub k3: [f64; 4],
+    pub p1: f64,
+    pub p2: f64,
+    pub eps: f64,
+    pub psi11: f64,
+    pub psi12: f64,
+    pub psi21: f64,
+    pub psi22: f64,
+    /// Initial estimates (must be > 0).
+    pub w1_init: f64,
+    pub w2_init: f64,
+}
+
+impl PaperGains {
+    /// The paper's gains for the master (`P_m1 = 23.7`).
+    pub const MASTER: PaperGains = PaperGains {
+        k1: 0.4,
+        k2: 10.0,
+        k3: [0.01; 4],
+        p1: 23.7,
+        p2: 2.0,
+        eps: 1.0,
+        psi11: 33.0,
+        psi12: 3.0,
+        psi21: 33.0,
+        psi22: 3.0,
+        w1_init: 0.1,
+        w2_init: 0.1,
+    };
+    /// The paper's gains for the slave (`P_s1 = 22.25`).
+    pub const SLAVE: PaperGains = PaperGains { p1: 22.25, ..PaperGains::MASTER };
+
+    /// `lambda_max(K3 K3^T) = sum_b k3_b^2` for the block form `[k3_1 I ... k3_4 I]`.
+    pub fn lambda_max_k3(&self) -> f64 {
+        self.k3.iter().map(|k| k * k).sum()
+    }
+}
+
+/// The adaptive switched controller of Zhai and Xia (2016), (11)-(19), one side.
+///
+/// State: filter `y in R^{4n}` kept as four blocks of `n`, estimates `w1, w2 > 0`, and the
+/// previous products `y_i ebar_i` for the zero-product case of the switching rule (15).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperController<const N: usize> {
+    pub gains: PaperGains,
+    pub tau_max: f64,
+    y: [Vector<N>; 4],
+    w1: f64,
+    w2: f64,
+    prev_product: [Vector<N>; 4],
+}
+
+impl<const N: usize> PaperController<N> {
+    pub fn new(gains: PaperGains, tau_max: f64) -> Self {
+        PaperController {
+            gains,
+            tau_max,
+            y: [Vector::<N>::zeros(); 4],
+            w1: gains.w1_init,
+            w2: gains.w2_init,
+            prev_product: [Vector::<N>::zeros(); 4],
+        }
+    }
+
+    pub fn filter(&self) -> &[Vector<N>; 4] {
+        &self.y
+    }
+
+    pub fn estimates(&self) -> (f64, f64) {
+        (self.w1, self.w2)
+    }
+
+    /// The generalized torque (19): `taubar = -K1 qdot - K2 e - K3 y`.
+    pub fn generalized_torque(&self, obs: &Observation<N>) -> Vector<N> {
+        let g = &self.gains;
+        let mut taubar = -obs.qd * g.k1 - obs.error() * g.k2;
+        for b in 0..4 {
+            taubar -= self.y[b] * g.k3[b];
+        }
+        taubar
+    }
+}
+
+/// The switching rule (15) for one component: `+1` if `p > 0`, `-1` if `p < 0`; at exactly 0,
+/// `+1` when the previous product was `<= 0`, else `-1`.
+#[inline]
+pub fn switching(product: f64, previous: f64) -> f64 {
+    if product > 0.0 {
+        1.0
+    } else if product < 0.0 {
+        -1.0
+    } else if previous <= 0.0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+impl<const N: usize> Controller<N> for PaperController<N> {
+    fn command(&self, obs: &Observation<N>) -> Command<N> {
+        let taubar = self.generalized_torque(obs);
+        Command { taubar, tau: saturation::smooth_vec(&taubar, self.tau_max) }
+    }
+
+    fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64) {
+        let g = self.gains;
+        let qd2 = obs.qd.norm_squared();
+        // (11)
+        let wdot1 = -g.psi11 * self.w1 + g.psi12 * g.p1 * g.eps * qd2;
+        let wdot2 = -g.psi21 * self.w2 + g.psi22 * g.p1 * qd2;
+        // (12), (13) with the current estimates.
+        let sw1 = (g.eps * self.w1).sqrt();
+        let sw2 = self.w2.sqrt();
+        let ebar = [obs.error(), obs.qd, obs.qd * sw1, obs.qd * sw2];
+        let ebar_v = [
+            obs.velocity_error(),
+            *qdd,
+            obs.qd * (0.5 * (g.eps / self.w1).sqrt() * wdot1) + qdd * sw1,
+            obs.qd * (0.5 / sw2 * wdot2) + qdd * sw2,
+        ];
+        for b in 0..4 {
+            let mut ydot = Vector::<N>::zeros();
+            for i in 0..N {
+                let y = self.y[b][i];
+                let e = ebar[b][i];
+                let product = y * e;
+                let kappa = switching(product, self.prev_product[b][i]);
+                self.prev_product[b][i] = product;
+                // (14): u_i only on the first block.
+                let u = if b == 0 { -g.p2 * sgn(y + kappa * e) * obs.remote_qd[i].abs() } else { 0.0 };
+                ydot[i] = -g.p1 * (y + kappa * e) - kappa * ebar_v[b][i] + u;
+            }
+            self.y[b] += ydot * dt;
+        }
+        self.w1 += dt * wdot1;
+        self.w2 += dt * wdot2;
+    }
+
+    fn reset(&mut self) {
+        *self = PaperController::new(self.gains, self.tau_max);
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let y_norm = self.y.iter().map(|b| b.norm_squared()).sum::<f64>().sqrt();
+        Diagnostics { w1: self.w1, w2: self.w2, y_norm }
+    }
+}
+
+/// Gains of the baseline [34].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineGains {
+    pub kp: f64,
+    pub lambda: f64,
+    pub damping: f64,
+}
+
+impl BaselineGains {
+    /// MODEL.md section 5.
+    pub const DEFAULT: BaselineGains = BaselineGains { kp: 0.12, lambda: 5.0, damping: 0.05 };
+}
+
+/// Reference [34] (Hashemzadeh et al. 2013), nonlinear P plus damping with gravity compensation,
+/// *reconstructed* from what the paper says of it: the original's exact law and gain conditions
+/// were not available to us. `tau = clip(ghat(q) - Kp tanh(lambda e) - D qdot, +-tau_M)` where
+/// `ghat` is the nominal gravity of the robot model (it does not know the payload). Its design
+/// rule `gamma_i + Kp <= tau_M` is checked by [`crate::gains::check_baseline`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineController<const N: usize, R> {
+    pub gains: BaselineGains,
+    pub tau_max: f64,
+    pub nominal: R,
+}
+
+impl<const N: usize, R: Robot<N>> BaselineController<N, R> {
+    pub fn new(gains: BaselineGains, tau_max: f64, nominal: R) -> Self {
+        BaselineController { gains, tau_max, nominal }
+    }
+}
+
+impl<const N: usize, R: Robot<N>> Controller<N> for BaselineController<N, R> {
+    fn command(&self, obs: &Observation<N>) -> Command<N> {
+        let g = &self.gains;
+        let e = obs.error();
+        let taubar = self.nominal.gravity(&obs.q) - e.map(|x| g.kp * (g.lambda * x).tanh()) - obs.qd * g.damping;
+        Command { taubar, tau: saturation::clip_vec(&taubar, self.tau_max) }
+    }
+
+    fn update(&mut self, _obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {}
+
+    fn reset(&mut self) {}
+
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::default()
+    }
+}
+
+/// A damping-only law `tau = P(-K1 qdot)`, for a link in a safe state.
+pub fn damping_only<const N: usize>(qd: &Vector<N>, k1: f64, tau_max: f64) -> Command<N> {
+    let taubar = -qd * k1;
+    Command { taubar, tau: saturation::smooth_vec(&taubar, tau_max) }
+}
+
+/// Any of the toolkit's controllers, dispatched without a heap allocation.
+#[derive(Debug, Clone)]
+pub enum AnyController<const N: usize, R> {
+    Paper(PaperController<N>),
+    Baseline(BaselineController<N, R>),
+}
+
+impl<const N: usize, R: Robot<N>> Controller<N> for AnyController<N, R> {
+    fn command(&self, obs: &Observation<N>) -> Command<N> {
+        match self {
+            AnyController::Paper(c) => c.command(obs),
+            AnyController::Baseline(c) => c.command(obs),
+        }
+    }
+    fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64) {
+        match self {
+            AnyController::Paper(c) => c.update(obs, qdd, dt),
+            AnyController::Baseline(c) => c.update(obs, qdd, dt),
+        }
+    }
+    fn reset(&mut self) {
+        match self {
+            AnyController::Paper(c) => c.reset(),
+            AnyController::Baseline(c) => c.reset(),
+        }
+    }
+    fn diagnostics(&self) -> Diagnostics {
+        match self {
+            AnyController::Paper(c) => c.diagnostics(),
+            AnyController::Baseline(c) => c.diagnostics(),
+        }
+    }
+}
+

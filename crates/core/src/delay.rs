@@ -1,0 +1,251 @@
+//! Delays (MODEL.md section 6): profiles, the receiver's lookup rule, and the proxy's release
+//! rule as pure functions. Time `t` is seconds since the session started.
+
+/// A delay profile `T(t)` (s).
+#[derive(Debug, Clone, PartialEq)]
+pub enum DelayProfile {
+    /// `T(t) = delay_s`.
+    Constant { delay_s: f64 },
+    /// `T(t) = amplitude_s sin^2(omega t)` (the paper's `T_m = 0.6 sin^2 t`).
+    SinSquared { amplitude_s: f64, omega_rad_s: f64 },
+    /// `T(t) = amplitude_s cos^2(omega t)` (the paper's `T_s = 0.4 cos^2 2t`).
+    CosSquared { amplitude_s: f64, omega_rad_s: f64 },
+    /// Linear interpolation of `(t, delay)` points; held constant outside the trace.
+    Trace(Trace),
+}
+
+/// Why a profile was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DelayError {
+    #[error("a delay trace needs at least one point")]
+    EmptyTrace,
+    #[error("trace point {index}: time and delay must be finite, delay >= 0 (got t = {t}, delay = {delay})")]
+    BadPoint { index: usize, t: f64, delay: f64 },
+    #[error("trace point {index}: times must be strictly increasing")]
+    NotIncreasing { index: usize },
+}
+
+/// A delay trace: strictly increasing times, non-negative delays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    points: Vec<(f64, f64)>,
+    max_delay: f64,
+    max_rate: f64,
+}
+
+impl Trace {
+    pub fn new(points: Vec<(f64, f64)>) -> Result<Trace, DelayError> {
+        if points.is_empty() {
+            return Err(DelayError::EmptyTrace);
+        }
+        for (index, &(t, delay)) in points.iter().enumerate() {
+            if !t.is_finite() || !delay.is_finite() || delay < 0.0 {
+                return Err(DelayError::BadPoint { index, t, delay });
+            }
+            if index > 0 && t <= points[index - 1].0 {
+                return Err(DelayError::NotIncreasing { index });
+            }
+        }
+        let max_delay = points.iter().map(|p| p.1).fold(0.0, f64::max);
+        let max_rate = points.windows(2).map(|w| ((w[1].1 - w[0].1) / (w[1].0 - w[0].0)).abs()).fold(0.0, f64::max);
+        Ok(Trace { points, max_delay, max_rate })
+    }
+
+    pub fn points(&self) -> &[(f64, f64)] {
+        &self.points
+    }
+
+    fn at(&self, t: f64) -> f64 {
+        let p = &self.points;
+        let i = p.partition_point(|&(ti, _)| ti <= t);
+        if i == 0 {
+            p[0].1
+        } else if i == p.len() {
+            p[p.len() - 1].1
+        } else {
+            let (t0, d0) = p[i - 1];
+            let (t1, d1) = p[i];
+            d0 + (d1 - d0) * (t - t0) / (t1 - t0)
+        }
+    }
+}
+
+impl DelayProfile {
+    /// The paper's master-to-slave delay `T_m(t) = 0.6 sin^2 t`.
+    pub const PAPER_MASTER: DelayProfile = DelayProfile::SinSquared { amplitude_s: 0.6, omega_rad_s: 1.0 };
+    /// The paper's slave-to-master delay `T_s(t) = 0.4 cos^2 2t`.
+    pub const PAPER_SLAVE: DelayProfile = DelayProfile::CosSquared { amplitude_s: 0.4, omega_rad_s: 2.0 };
+    /// No delay.
+    pub const ZERO: DelayProfile = DelayProfile::Constant { delay_s: 0.0 };
+
+    /// `T(t)` (s).
+    #[inline]
+    pub fn delay_at(&self, t: f64) -> f64 {
+        match self {
+            DelayProfile::Constant { delay_s } => *delay_s,
+            DelayProfile::SinSquared { amplitude_s, omega_rad_s } => {
+                let s = (omega_rad_s * t).sin();
+                amplitude_s * s * s
+            }
+            DelayProfile::CosSquared { amplitude_s, omega_rad_s } => {
+                let c = (omega_rad_s * t).cos();
+                amplitude_s * c * c
+            }
+            DelayProfile::Trace(tr) => tr.at(t),
+        }
+    }
+
+    /// `Tbar`, the bound on `T(t)`.
+    pub fn max_delay(&self) -> f64 {
+        match self {
+            DelayProfile::Constant { delay_s } => *delay_s,
+            DelayProfile::SinSquared { amplitude_s, .. } | DelayProfile::CosSquared { amplitude_s, .. } => *amplitude_s,
+            DelayProfile::Trace(tr) => tr.max_delay,
+        }
+    }
+
+    /// `Ttilde`, the bound on `|Tdot(t)|`: `a w` for `a sin^2(w t)` and `a cos^2(w t)`.
+    pub fn max_rate(&self) -> f64 {
+        match self {
+            DelayProfile::Constant { .. } => 0.0,
+            DelayProfile::SinSquared { amplitude_s, omega_rad_s }
+            | DelayProfile::CosSquared { amplitude_s, omega_rad_s } => amplitude_s * omega_rad_s.abs(),
+            DelayProfile::Trace(tr) => tr.max_rate,
+        }
+    }
+
+    /// A one-line description for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            DelayProfile::Constant { delay_s } => format!("constant {delay_s} s"),
+            DelayProfile::SinSquared { amplitude_s, omega_rad_s } => format!("{amplitude_s} sin^2({omega_rad_s} t) s"),
+            DelayProfile::CosSquared { amplitude_s, omega_rad_s } => format!("{amplitude_s} cos^2({omega_rad_s} t) s"),
+            DelayProfile::Trace(tr) => format!("trace of {} points", tr.points.len()),
+        }
+    }
+}
+
+/// The receiver's lookup rule on a list of send times in ascending order: the index of the
+/// newest sample with `t_send <= t - T(t)`, or `None` when none qualifies yet (the receiver then
+/// uses the other side's initial state).
+pub fn lookup_index(send_times_ascending: &[f64], t: f64, profile: &DelayProfile) -> Option<usize> {
+    let cutoff = t - profile.delay_at(t);
+    send_times_ascending.partition_point(|&ts| ts <= cutoff).checked_sub(1)
+}
+
+/// Resolution of [`release_time`] (s): the returned instant is the earliest within this.
+pub const RELEASE_RESOLUTION_S: f64 = 1e-9;
+
+/// The proxy's release rule: the earliest `r >= arrival` with `r - T(r) >= t_send`.
+///
+/// Such an `r` always exists (`r = max(arrival, t_send + Tbar)` qualifies). The returned `r`
+/// satisfies `r - T(r) >= t_send` exactly, and no `r' < r - RELEASE_RESOLUTION_S` in
+/// `[arrival, r)` does. When `|Tdot| < 1`, `f(r) = r - T(r) - t_send` is increasing and bisection
+/// finds the crossing; otherwise the search steps forward by `-f(r) / (1 + Ttilde)`, a step that
+/// cannot jump over a crossing because `f` rises at most at rate `1 + Ttilde`.
+pub fn release_time(profile: &DelayProfile, t_send: f64, arrival: f64) -> f64 {
+    let f = |r: f64| r - profile.delay_at(r) - t_send;
+    if f(arrival) >= 0.0 {
+        return arrival;
+    }
+    let upper = arrival.max(t_send + profile.max_delay());
+    let rate = profile.max_rate();
+    if rate < 1.0 {
+        let (mut lo, mut hi) = (arrival, upper);
+        // f(lo) < 0 <= f(hi); keep it so.
+        if f(hi) < 0.0 {
+            hi = next_up_until(hi, &f);
+        }
+        while hi - lo > RELEASE_RESOLUTION_S {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if f(mid) >= 0.0 {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
+    } else {
+        let mut r = arrival;
+        // A bound on iterations: at least the resolution per step over the search window.
+        for _ in 0..100_000 {
+            let v = f(r);
+            if v >= 0.0 {
+                return r;
+            }
+            r += (-v / (1.0 + rate)).max(RELEASE_RESOLUTION_S);
+            if r >= upper {
+                break;
+            }
+        }
+        next_up_until(upper.max(r), &f)
+    }
+}
+
+/// Rounding guard: step `x` up by ulps until `f(x) >= 0` (a few steps at most).
+fn next_up_until(mut x: f64, f: &impl Fn(f64) -> f64) -> f64 {
+    for _ in 0..64 {
+        if f(x) >= 0.0 {
+            return x;
+        }
+        x += x.abs().max(1.0) * f64::EPSILON;
+    }
+    x
+}
+
+/// A fixed-capacity history of timestamped samples for the in-process delay: the receiver's
+/// lookup rule over what the sender has sent. Allocates once, at construction.
+#[derive(Debug, Clone)]
+pub struct DelayLine<S> {
+    times: Vec<f64>,
+    samples: Vec<S>,
+    head: usize,
+    len: usize,
+}
+
+impl<S: Copy> DelayLine<S> {
+    /// A line that keeps `capacity` samples (size it to `Tbar / dt` plus a margin).
+    pub fn with_capacity(capacity: usize, fill: S) -> Self {
+        let capacity = capacity.max(1);
+        DelayLine { times: vec![f64::NEG_INFINITY; capacity], samples: vec![fill; capacity], head: 0, len: 0 }
+    }
+
+    /// Capacity for a profile at a send period, with a margin of 4 samples.
+    pub fn capacity_for(profile: &DelayProfile, period_s: f64) -> usize {
+        (profile.max_delay() / period_s).ceil() as usize + 4
+    }
+
+    /// Append a sample sent at `t_send` (ascending). The oldest is dropped when full.
+    pub fn push(&mut self, t_send: f64, sample: S) {
+        let cap = self.times.len();
+        let idx = (self.head + self.len) % cap;
+        self.times[idx] = t_send;
+        self.samples[idx] = sample;
+        if self.len < cap {
+            self.len += 1;
+        } else {
+            self.head = (self.head + 1) % cap;
+        }
+    }
+
+    /// The newest sample with `t_send <= t - T(t)`, if any.
+    pub fn lookup(&self, t: f64, profile: &DelayProfile) -> Option<(f64, S)> {
+        let cutoff = t - profile.delay_at(t);
+        let cap = self.times.len();
+        let at = |i: usize| (self.head + i) % cap;
+        // Binary search over logical indices 0..len for the count of times <= cutoff.
+        let (mut lo, mut hi) = (0usize, self.len);
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            if self.times[at(mid)] <= cutoff {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo.checked_sub(1).map(|i| (self.times[at(i)], self.samples[at(i)]))
+    }
+}

@@ -1,0 +1,287 @@
+//! One side's physical plant (MODEL.md sections 1, 2 and 7): the robot, the operator's hand or
+//! the environment folded into joint space, friction, joint stops, an optional wall, an optional
+//! swinging payload, integrated by classical RK4 with the torque held over the tick.
+
+use crate::math::{Matrix, Vector, Vector3};
+use crate::robot::{RigidBodyTerms, Robot};
+
+/// A task-space impedance `f = M xddot + B xdot + K x` (the hand on the master, the environment
+/// on the slave), folded into joint space as `M + m J^T J`, `C + m J^T Jdot + b J^T J`, `k J^T h`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Impedance {
+    pub mass_kg: f64,
+    pub damping_ns_per_m: f64,
+    pub stiffness_n_per_m: f64,
+}
+
+/// A sinusoid `amplitude sin(omega t + phase)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sine {
+    pub amplitude: f64,
+    pub omega_rad_s: f64,
+    pub phase_rad: f64,
+}
+
+impl Sine {
+    pub const ZERO: Sine = Sine { amplitude: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 };
+
+    #[inline]
+    pub fn value(&self, t: f64) -> f64 {
+        self.amplitude * (self.omega_rad_s * t + self.phase_rad).sin()
+    }
+
+    #[inline]
+    pub fn rate(&self, t: f64) -> f64 {
+        self.amplitude * self.omega_rad_s * (self.omega_rad_s * t + self.phase_rad).cos()
+    }
+}
+
+/// The exogenous input on a side (the operator's intent, or nothing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Exogenous<const N: usize> {
+    None,
+    /// The hand pulls toward `x_d(t)`: `f* = K_h x_d + B_h xdot_d` (needs an impedance).
+    IntendedPoint([Sine; 3]),
+    /// A joint torque `J^T f* = [a_i sin(w_i t + p_i)]` (Section V-B).
+    JointTorque([Sine; N]),
+}
+
+/// Viscous plus smoothed Coulomb friction per joint: `viscous qdot + coulomb tanh(slope qdot)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction {
+    pub viscous: f64,
+    pub coulomb: f64,
+    pub slope: f64,
+}
+
+/// Penalty hard stops: beyond a stop `-stiffness (q - q_stop)` plus `-damping qdot` while moving
+/// further in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stops<const N: usize> {
+    pub limits: [[f64; 2]; N],
+    pub stiffness: f64,
+    pub damping: f64,
+}
+
+/// A wall in the path of one joint: while `q_j > position` it applies
+/// `-stiffness (q_j - position) - damping max(qdot_j, 0)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    pub joint: usize,
+    pub position_rad: f64,
+    pub stiffness: f64,
+    pub damping: f64,
+}
+
+/// A point mass on a massless rod hanging from the end effector, swinging in the world `x-y`
+/// plane by `phi` (`phi = 0` hangs straight down). Unknown to every controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    pub mass_kg: f64,
+    pub length_m: f64,
+    pub damping: f64,
+}
+
+/// Everything about a side's plant except the robot's rigid-body model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantConfig<const N: usize> {
+    pub impedance: Option<Impedance>,
+    pub exogenous: Exogenous<N>,
+    pub friction: Friction,
+    pub stops: Option<Stops<N>>,
+    pub wall: Option<Wall>,
+    pub payload: Option<Payload>,
+    /// Gravity acceleration for the payload (m/s^2); the robot has its own.
+    pub gravity: f64,
+    /// RK4 sub-steps per tick.
+    pub substeps: u32,
+}
+
+/// The plant's continuous state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState<const N: usize> {
+    pub q: Vector<N>,
+    pub qd: Vector<N>,
+    /// Payload swing angle and rate (0 when there is no payload).
+    pub phi: f64,
+    pub phid: f64,
+}
+
+impl<const N: usize> PlantState<N> {
+    pub fn at_rest(q: Vector<N>) -> Self {
+        PlantState { q, qd: Vector::<N>::zeros(), phi: 0.0, phid: 0.0 }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.q.iter().chain(self.qd.iter()).all(|x| x.is_finite()) && self.phi.is_finite() && self.phid.is_finite()
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Derivative<const N: usize> {
+    qd: Vector<N>,
+    qdd: Vector<N>,
+    phid: f64,
+    phidd: f64,
+}
+
+/// The plant failed numerically (singular mass matrix or a non-finite state).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PlantError {
+    #[error("the mass matrix is not positive definite at this state")]
+    SingularMass,
+    #[error("the plant state became non-finite")]
+    NonFinite,
+}
+
+/// A side's plant: robot model plus [`PlantConfig`], and its state.
+#[derive(Debug, Clone)]
+pub struct Plant<const N: usize, R> {
+    pub robot: R,
+    pub config: PlantConfig<N>,
+    pub state: PlantState<N>,
+}
+
+impl<const N: usize, R: Robot<N>> Plant<N, R> {
+    pub fn new(robot: R, config: PlantConfig<N>, initial: PlantState<N>) -> Self {
+        Plant { robot, config, state: initial }
+    }
+
+    /// The joint acceleration at time `t` under torque `tau` at the current state
+    /// (the ideal accelerometer of MODEL.md section 4 step 3).
+    pub fn acceleration(&self, t: f64, tau: &Vector<N>) -> Result<Vector<N>, PlantError> {
+        self.derivative(t, &self.state, tau).map(|d| d.qdd)
+    }
+
+    /// Advance the state by `dt` with `tau` held, in `substeps` RK4 steps.
+    pub fn step(&mut self, t: f64, tau: &Vector<N>, dt: f64) -> Result<(), PlantError> {
+        let n = self.config.substeps.max(1);
+        let h = dt / n as f64;
+        let mut s = self.state;
+        for i in 0..n {
+            let t0 = t + h * i as f64;
+            let k1 = self.derivative(t0, &s, tau)?;
+            let k2 = self.derivative(t0 + 0.5 * h, &advance(&s, &k1, 0.5 * h), tau)?;
+            let k3 = self.derivative(t0 + 0.5 * h, &advance(&s, &k2, 0.5 * h), tau)?;
+            let k4 = self.derivative(t0 + h, &advance(&s, &k3, h), tau)?;
+            s.q += (k1.qd + 2.0 * k2.qd + 2.0 * k3.qd + k4.qd) * (h / 6.0);
+            s.qd += (k1.qdd + 2.0 * k2.qdd + 2.0 * k3.qdd + k4.qdd) * (h / 6.0);
+            s.phi += (k1.phid + 2.0 * k2.phid + 2.0 * k3.phid + k4.phid) * (h / 6.0);
+            s.phid += (k1.phidd + 2.0 * k2.phidd + 2.0 * k3.phidd + k4.phidd) * (h / 6.0);
+        }
+        if !s.is_finite() {
+            return Err(PlantError::NonFinite);
+        }
+        self.state = s;
+        Ok(())
+    }
+
+    /// The exogenous joint torque `J^T f*` at time `t` (for reports and tests).
+    pub fn exogenous_torque(&self, t: f64, terms: &RigidBodyTerms<N>) -> Vector<N> {
+        match (&self.config.exogenous, &self.config.impedance) {
+            (Exogenous::None, _) => Vector::<N>::zeros(),
+            (Exogenous::IntendedPoint(xd), Some(imp)) => {
+                let x = Vector3::new(xd[0].value(t), xd[1].value(t), xd[2].value(t));
+                let v = Vector3::new(xd[0].rate(t), xd[1].rate(t), xd[2].rate(t));
+                let f = x * imp.stiffness_n_per_m + v * imp.damping_ns_per_m;
+                terms.jacobian.transpose() * f
+            }
+            // Without an impedance there is no hand to pull: validated away by the scenario.
+            (Exogenous::IntendedPoint(_), None) => Vector::<N>::zeros(),
+            (Exogenous::JointTorque(w), _) => Vector::<N>::from_fn(|i, _| w[i].value(t)),
+        }
+    }
+
+    /// Joint torques from friction, stops and the wall (everything but the rigid body, the
+    /// impedance and the payload).
+    fn joint_effects(&self, q: &Vector<N>, qd: &Vector<N>) -> Vector<N> {
+        let f = &self.config.friction;
+        let mut out = Vector::<N>::from_fn(|i, _| -(f.viscous * qd[i] + f.coulomb * (f.slope * qd[i]).tanh()));
+        if let Some(stops) = &self.config.stops {
+            for i in 0..N {
+                let [lo, hi] = stops.limits[i];
+                if q[i] > hi {
+                    out[i] -= stops.stiffness * (q[i] - hi) + stops.damping * qd[i].max(0.0);
+                } else if q[i] < lo {
+                    out[i] -= stops.stiffness * (q[i] - lo) + stops.damping * qd[i].min(0.0);
+                }
+            }
+        }
+        if let Some(w) = &self.config.wall {
+            let j = w.joint;
+            if j < N && q[j] > w.position_rad {
+                out[j] -= w.stiffness * (q[j] - w.position_rad) + w.damping * qd[j].max(0.0);
+            }
+        }
+        out
+    }
+
+    fn derivative(&self, t: f64, s: &PlantState<N>, tau: &Vector<N>) -> Result<Derivative<N>, PlantError> {
+        let terms = self.robot.terms(&s.q, &s.qd);
+        let jt = terms.jacobian.transpose();
+        let mut mass: Matrix<N> = terms.mass;
+        let mut rhs = tau + self.exogenous_torque(t, &terms) + self.joint_effects(&s.q, &s.qd)
+            - terms.coriolis_qd
+            - terms.gravity;
+        if let Some(imp) = &self.config.impedance {
+            let jtj = jt * terms.jacobian;
+            mass += jtj * imp.mass_kg;
+            rhs -= jt * (terms.jdot_qd * imp.mass_kg + terms.jacobian * s.qd * imp.damping_ns_per_m)
+                + jt * terms.h * imp.stiffness_n_per_m;
+        }
+        let (qdd, phidd) = match &self.config.payload {
+            None => (solve_spd(mass, rhs)?, 0.0),
+            Some(p) => {
+                let (sp, cp) = s.phi.sin_cos();
+                let u = Vector3::new(sp, -cp, 0.0);
+                let up = Vector3::new(cp, sp, 0.0);
+                let ey = Vector3::new(0.0, 1.0, 0.0);
+                let m = p.mass_kg;
+                let l = p.length_m;
+                let g = self.config.gravity;
+                // [A b; b^T c] [qdd; phidd] = [r1; r2], solved through the Schur complement.
+                let a = mass + jt * terms.jacobian * m;
+                let b = jt * up * (m * l);
+                let c = m * l * l;
+                let r1 = rhs - jt * (terms.jdot_qd - u * (l * s.phid * s.phid)) * m - jt * ey * (m * g);
+                let r2 = -m * l * up.dot(&terms.jdot_qd) - m * g * l * sp - p.damping * s.phid;
+                let schur = a - b * b.transpose() / c;
+                let qdd = solve_spd(schur, r1 - b * (r2 / c))?;
+                let phidd = (r2 - b.dot(&qdd)) / c;
+                (qdd, phidd)
+            }
+        };
+        Ok(Derivative { qd: s.qd, qdd, phid: s.phid, phidd })
+    }
+
+    /// Total mechanical energy of the unforced plant: robot kinetic and gravity potential, hand
+    /// kinetic and spring energy, payload kinetic and potential (J). Used by the energy tests.
+    pub fn energy(&self) -> f64 {
+        let s = &self.state;
+        let terms = self.robot.terms(&s.q, &s.qd);
+        let mut e = 0.5 * s.qd.dot(&(terms.mass * s.qd)) + self.robot.potential_energy(&s.q);
+        let xd = terms.jacobian * s.qd;
+        if let Some(imp) = &self.config.impedance {
+            e += 0.5 * imp.mass_kg * xd.norm_squared() + 0.5 * imp.stiffness_n_per_m * terms.h.norm_squared();
+        }
+        if let Some(p) = &self.config.payload {
+            let (sp, cp) = s.phi.sin_cos();
+            let v = xd + Vector3::new(cp, sp, 0.0) * (p.length_m * s.phid);
+            e += 0.5 * p.mass_kg * v.norm_squared() + p.mass_kg * self.config.gravity * (terms.h[1] - p.length_m * cp);
+        }
+        e
+    }
+}
+
+#[inline]
+fn advance<const N: usize>(s: &PlantState<N>, d: &Derivative<N>, h: f64) -> PlantState<N> {
+    PlantState { q: s.q + d.qd * h, qd: s.qd + d.qdd * h, phi: s.phi + d.phid * h, phid: s.phid + d.phidd * h }
+}
+
+#[inline]
+fn solve_spd<const N: usize>(m: Matrix<N>, rhs: Vector<N>) -> Result<Vector<N>, PlantError> {
+    match m.cholesky() {
+        Some(ch) => Ok(ch.solve(&rhs)),
+        None => Err(PlantError::SingularMass),
+    }
+}

@@ -1,0 +1,94 @@
+//! One side's tick: the pure function shared by the in-process simulation and the networked
+//! nodes (MODEL.md section 4, the order of operations). Only where the remote sample comes from
+//! and who keeps time differ between them.
+
+use crate::controller::{AnyController, Command, Controller, Diagnostics, Observation};
+use crate::math::Vector;
+use crate::plant::{Plant, PlantError, PlantState};
+use crate::robot::Robot;
+
+/// A joint state as sent to the other side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSample<const N: usize> {
+    pub q: Vector<N>,
+    pub qd: Vector<N>,
+}
+
+impl<const N: usize> JointSample<N> {
+    pub fn of(state: &PlantState<N>) -> Self {
+        JointSample { q: state.q, qd: state.qd }
+    }
+}
+
+/// What one tick did, recorded at the start of the tick (state at `t_k`, torque over the tick).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickRecord<const N: usize> {
+    pub t: f64,
+    pub state: PlantState<N>,
+    pub remote: JointSample<N>,
+    pub command: Command<N>,
+    /// `e = q - q_l`.
+    pub error: Vector<N>,
+    /// Acceleration under the applied torque at `t_k`.
+    pub qdd: Vector<N>,
+    pub diagnostics: Diagnostics,
+}
+
+/// A side: plant, controller and the tick period.
+#[derive(Debug, Clone)]
+pub struct Side<const N: usize, R> {
+    pub plant: Plant<N, R>,
+    pub controller: AnyController<N, R>,
+    pub dt: f64,
+}
+
+impl<const N: usize, R: Robot<N>> Side<N, R> {
+    pub fn new(plant: Plant<N, R>, controller: AnyController<N, R>, dt: f64) -> Self {
+        Side { plant, controller, dt }
+    }
+
+    /// The sample this side sends at the start of the tick.
+    pub fn sample(&self) -> JointSample<N> {
+        JointSample::of(&self.plant.state)
+    }
+
+    /// One tick at `t` with the delayed remote sample: error, torque, acceleration, controller
+    /// update, then the plant over `dt`. Allocates nothing.
+    pub fn tick(&mut self, t: f64, remote: &JointSample<N>) -> Result<TickRecord<N>, PlantError> {
+        let state = self.plant.state;
+        let obs = Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd };
+        let command = self.controller.command(&obs);
+        self.finish(t, obs, command)
+    }
+
+    /// A tick with a given command instead of the controller's (a link watchdog's damping-only
+    /// safe state); the controller's state is left untouched.
+    pub fn tick_with(&mut self, t: f64, remote: &JointSample<N>, command: Command<N>) -> Result<TickRecord<N>, PlantError> {
+        let state = self.plant.state;
+        let obs = Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd };
+        let qdd = self.plant.acceleration(t, &command.tau)?;
+        let record = self.record(t, &obs, command, qdd);
+        self.plant.step(t, &command.tau, self.dt)?;
+        Ok(record)
+    }
+
+    fn finish(&mut self, t: f64, obs: Observation<N>, command: Command<N>) -> Result<TickRecord<N>, PlantError> {
+        let qdd = self.plant.acceleration(t, &command.tau)?;
+        let record = self.record(t, &obs, command, qdd);
+        self.controller.update(&obs, &qdd, self.dt);
+        self.plant.step(t, &command.tau, self.dt)?;
+        Ok(record)
+    }
+
+    fn record(&self, t: f64, obs: &Observation<N>, command: Command<N>, qdd: Vector<N>) -> TickRecord<N> {
+        TickRecord {
+            t,
+            state: self.plant.state,
+            remote: JointSample { q: obs.remote_q, qd: obs.remote_qd },
+            command,
+            error: obs.error(),
+            qdd,
+            diagnostics: self.controller.diagnostics(),
+        }
+    }
+}
