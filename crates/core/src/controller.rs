@@ -300,4 +300,3 @@ impl<const N: usize, R: Robot<N>> Controller<N> for AnyController<N, R> {
         }
     }
 }
-

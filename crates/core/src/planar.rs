@@ -56,10 +56,7 @@ impl Robot<2> for PlanarArm {
         let m22 = m2 * lc2 * lc2 + self.i2();
         let d11 = -2.0 * m2 * l1 * lc2 * s2;
         let d12 = -m2 * l1 * lc2 * s2;
-        (
-            Matrix::<2>::new(m11, m12, m12, m22),
-            [Matrix::<2>::zeros(), Matrix::<2>::new(d11, d12, d12, 0.0)],
-        )
+        (Matrix::<2>::new(m11, m12, m12, m22), [Matrix::<2>::zeros(), Matrix::<2>::new(d11, d12, d12, 0.0)])
     }
 
     fn gravity(&self, q: &Vector<2>) -> Vector<2> {
@@ -79,11 +76,7 @@ impl Robot<2> for PlanarArm {
     fn forward_kinematics(&self, q: &Vector<2>) -> Vector3<f64> {
         let (s1, c1) = q[0].sin_cos();
         let (s12, c12) = (q[0] + q[1]).sin_cos();
-        Vector3::new(
-            self.l1 * s1 + self.l2 * s12,
-            self.l1 + self.l2 - self.l1 * c1 - self.l2 * c12,
-            0.0,
-        )
+        Vector3::new(self.l1 * s1 + self.l2 * s12, self.l1 + self.l2 - self.l1 * c1 - self.l2 * c12, 0.0)
     }
 
     fn jacobian(&self, q: &Vector<2>) -> Jacobian<2> {

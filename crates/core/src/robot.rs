@@ -213,13 +213,8 @@ impl Phantom {
             + l1 * l1 * mc
             + 4.0 * l3 * l3 * mc)
             / 8.0;
-        let a2 = (4.0 * be.iyy - 4.0 * be.izz + 4.0 * c.iyy - 4.0 * c.izz
-            + l1 * l1 * (4.0 * ma + mc))
-            / 8.0;
-        let a3 = (4.0 * a.iyy - 4.0 * a.izz + 4.0 * df.iyy - 4.0 * df.izz
-            - l2 * l2 * ma
-            - 4.0 * l3 * l3 * mc)
-            / 8.0;
+        let a2 = (4.0 * be.iyy - 4.0 * be.izz + 4.0 * c.iyy - 4.0 * c.izz + l1 * l1 * (4.0 * ma + mc)) / 8.0;
+        let a3 = (4.0 * a.iyy - 4.0 * a.izz + 4.0 * df.iyy - 4.0 * df.izz - l2 * l2 * ma - 4.0 * l3 * l3 * mc) / 8.0;
         let a4 = l1 * (l2 * ma + l3 * mc);
         let m22 = (4.0 * (be.ixx + c.ixx + l1 * l1 * ma) + l1 * l1 * mc) / 4.0;
         let m33 = (4.0 * a.ixx + 4.0 * df.ixx + l2 * l2 * ma + 4.0 * l3 * l3 * mc) / 4.0;

@@ -63,7 +63,12 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
 
     /// A tick with a given command instead of the controller's (a link watchdog's damping-only
     /// safe state); the controller's state is left untouched.
-    pub fn tick_with(&mut self, t: f64, remote: &JointSample<N>, command: Command<N>) -> Result<TickRecord<N>, PlantError> {
+    pub fn tick_with(
+        &mut self,
+        t: f64,
+        remote: &JointSample<N>,
+        command: Command<N>,
+    ) -> Result<TickRecord<N>, PlantError> {
         let state = self.plant.state;
         let obs = Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd };
         let qdd = self.plant.acceleration(t, &command.tau)?;

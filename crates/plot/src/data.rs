@@ -27,20 +27,15 @@ pub(crate) struct Samples {
 impl Samples {
     /// Reads and parses `path`.
     pub(crate) fn read(path: &Path) -> Result<Self, PlotError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PlotError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| PlotError::Io { path: path.to_path_buf(), source })?;
         Self::parse(path, &text)
     }
 
     /// Parses CSV text; `path` is used only for error messages.
     pub(crate) fn parse(path: &Path, text: &str) -> Result<Self, PlotError> {
-        let malformed = |line: usize, reason: String| PlotError::MalformedCsv {
-            path: path.to_path_buf(),
-            line,
-            reason,
-        };
+        let malformed =
+            |line: usize, reason: String| PlotError::MalformedCsv { path: path.to_path_buf(), line, reason };
 
         let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
         let (header_line, header) = loop {
@@ -55,23 +50,14 @@ impl Samples {
         let mut by_name = HashMap::with_capacity(names.len());
         for (i, name) in names.iter().enumerate() {
             if name.is_empty() {
-                return Err(malformed(
-                    header_line,
-                    format!("header field {} is empty", i + 1),
-                ));
+                return Err(malformed(header_line, format!("header field {} is empty", i + 1)));
             }
             if by_name.insert(name.clone(), i).is_some() {
-                return Err(malformed(
-                    header_line,
-                    format!("duplicate column name '{name}'"),
-                ));
+                return Err(malformed(header_line, format!("duplicate column name '{name}'")));
             }
         }
         if !by_name.contains_key("t") {
-            return Err(PlotError::MissingColumn {
-                path: path.to_path_buf(),
-                column: "t".to_string(),
-            });
+            return Err(PlotError::MissingColumn { path: path.to_path_buf(), column: "t".to_string() });
         }
 
         let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
@@ -87,31 +73,20 @@ impl Samples {
                     continue;
                 }
                 let field = field.trim();
-                let v: f64 = field.parse().map_err(|_| {
-                    malformed(
-                        line_no,
-                        format!("column '{}': '{}' is not a number", names[i], field),
-                    )
-                })?;
+                let v: f64 = field
+                    .parse()
+                    .map_err(|_| malformed(line_no, format!("column '{}': '{}' is not a number", names[i], field)))?;
                 cols[i].push(v);
             }
             if count != names.len() {
-                return Err(malformed(
-                    line_no,
-                    format!("expected {} fields, found {}", names.len(), count),
-                ));
+                return Err(malformed(line_no, format!("expected {} fields, found {}", names.len(), count)));
             }
         }
         if cols[0].is_empty() {
             return Err(PlotError::NoSamples(path.to_path_buf()));
         }
 
-        Ok(Self {
-            path: path.to_path_buf(),
-            names,
-            cols,
-            by_name,
-        })
+        Ok(Self { path: path.to_path_buf(), names, cols, by_name })
     }
 
     /// The time column `t`.
@@ -164,11 +139,7 @@ pub(crate) struct RunMeta {
 
 impl Default for RunMeta {
     fn default() -> Self {
-        Self {
-            tau_max: DEFAULT_TAU_MAX_NM,
-            scenario: None,
-            controller: None,
-        }
+        Self { tau_max: DEFAULT_TAU_MAX_NM, scenario: None, controller: None }
     }
 }
 
@@ -183,25 +154,16 @@ impl RunMeta {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Self::default()),
             Err(source) => return Err(PlotError::Io { path, source }),
         };
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|source| PlotError::Summary { path, source })?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|source| PlotError::Summary { path, source })?;
         let string = |key: &str| {
-            v.get(key)
-                .and_then(|x| x.as_str())
-                .map(str::trim)
-                .filter(|s| !s.is_empty())
-                .map(str::to_string)
+            v.get(key).and_then(|x| x.as_str()).map(str::trim).filter(|s| !s.is_empty()).map(str::to_string)
         };
         let tau_max = v
             .get("tau_max_nm")
             .and_then(|x| x.as_f64())
             .filter(|x| x.is_finite() && *x > 0.0)
             .unwrap_or(DEFAULT_TAU_MAX_NM);
-        Ok(Self {
-            tau_max,
-            scenario: string("scenario"),
-            controller: string("controller"),
-        })
+        Ok(Self { tau_max, scenario: string("scenario"), controller: string("controller") })
     }
 
     /// "scenario / controller", or whichever is known, or `None`.
@@ -224,8 +186,7 @@ mod tests {
 
     #[test]
     fn parses_columns_and_detects_joints() {
-        let s = parse("t,qm1,qm2,qs1,qs2,taum1,em1,phi\n0,1,2,3,4,5,6,7\n0.002,1.5,2,3,4,5,6,7\n")
-            .unwrap();
+        let s = parse("t,qm1,qm2,qs1,qs2,taum1,em1,phi\n0,1,2,3,4,5,6,7\n0.002,1.5,2,3,4,5,6,7\n").unwrap();
         assert_eq!(s.time(), &[0.0, 0.002]);
         assert_eq!(s.joint(MASTER_POS, 1).unwrap(), &[1.0, 1.5]);
         assert_eq!(s.joint_count(&[MASTER_POS, SLAVE_POS]), 2);

@@ -12,7 +12,7 @@ pub(crate) fn decimate(t: &[f64], y: &[f64], max_points: usize) -> Vec<Segment> 
     let finite = |i: usize| t[i].is_finite() && y[i].is_finite();
     let mut segments = Vec::new();
     let mut current: Segment = Vec::new();
-    let mut flush = |current: &mut Segment, segments: &mut Vec<Segment>| {
+    let flush = |current: &mut Segment, segments: &mut Vec<Segment>| {
         if !current.is_empty() {
             segments.push(std::mem::take(current));
         }
@@ -66,14 +66,12 @@ pub(crate) fn y_extent<'a>(segments: impl IntoIterator<Item = &'a Segment>) -> O
 }
 
 /// Finite min and max over all points of all segments' x values.
+#[cfg(test)]
 pub(crate) fn x_extent<'a>(segments: impl IntoIterator<Item = &'a Segment>) -> Option<(f64, f64)> {
     extent(segments, |p| p.0)
 }
 
-fn extent<'a>(
-    segments: impl IntoIterator<Item = &'a Segment>,
-    f: impl Fn(&(f64, f64)) -> f64,
-) -> Option<(f64, f64)> {
+fn extent<'a>(segments: impl IntoIterator<Item = &'a Segment>, f: impl Fn(&(f64, f64)) -> f64) -> Option<(f64, f64)> {
     let mut out: Option<(f64, f64)> = None;
     for p in segments.into_iter().flatten() {
         let v = f(p);
@@ -95,10 +93,7 @@ mod tests {
     fn short_series_is_kept_whole() {
         let t = [0.0, 1.0, 2.0];
         let y = [1.0, 2.0, 3.0];
-        assert_eq!(
-            decimate(&t, &y, 2000),
-            vec![vec![(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)]]
-        );
+        assert_eq!(decimate(&t, &y, 2000), vec![vec![(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)]]);
     }
 
     #[test]
@@ -122,10 +117,7 @@ mod tests {
     fn non_finite_values_split_segments() {
         let t = [0.0, 1.0, 2.0, 3.0, 4.0];
         let y = [1.0, f64::NAN, 2.0, 3.0, f64::INFINITY];
-        assert_eq!(
-            decimate(&t, &y, 100),
-            vec![vec![(0.0, 1.0)], vec![(2.0, 2.0), (3.0, 3.0)]]
-        );
+        assert_eq!(decimate(&t, &y, 100), vec![vec![(0.0, 1.0)], vec![(2.0, 2.0), (3.0, 3.0)]]);
         let t: Vec<f64> = (0..10_000).map(f64::from).collect();
         let mut y = vec![0.5; 10_000];
         y[5000] = f64::NAN;

@@ -50,6 +50,9 @@ pub const SUMMARY_JSON: &str = "summary.json";
 /// Most points drawn per series; longer series are min/max decimated.
 pub const MAX_POINTS_PER_SERIES: usize = 2000;
 
+/// Most joints (subplot rows) a figure is drawn with.
+pub const MAX_JOINTS: usize = 16;
+
 /// Everything that can go wrong while reading a run or drawing a figure.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -100,6 +103,16 @@ pub enum PlotError {
     /// [`plot_comparison`]), or no runs were given.
     #[error("nothing to plot: {0}")]
     NothingToPlot(String),
+    /// The header names more joints than a figure can hold (e.g. `qm40`).
+    #[error("{}: {joints} joints found, at most {max} can be drawn", path.display())]
+    TooManyJoints {
+        /// The CSV file.
+        path: PathBuf,
+        /// Highest joint index found in the header.
+        joints: usize,
+        /// [`MAX_JOINTS`].
+        max: usize,
+    },
     /// The output path does not end in `.png`.
     #[error("{}: output file must have a .png extension", .0.display())]
     NotPng(PathBuf),
@@ -124,12 +137,7 @@ static FONT_OK: AtomicBool = AtomicBool::new(false);
 /// process).
 fn ensure_font() -> Result<(), PlotError> {
     FONT_INIT.call_once(|| {
-        let ok = plotters::style::register_font(
-            figures::FONT,
-            plotters::style::FontStyle::Normal,
-            FONT_BYTES,
-        )
-        .is_ok();
+        let ok = plotters::style::register_font(figures::FONT, plotters::style::FontStyle::Normal, FONT_BYTES).is_ok();
         FONT_OK.store(ok, Ordering::SeqCst);
     });
     if FONT_OK.load(Ordering::SeqCst) {
@@ -173,10 +181,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         written.push(torques);
     }
     if written.is_empty() {
-        return Err(PlotError::NothingToPlot(format!(
-            "{} has no qm*/qs*/taum*/taus* columns",
-            samples.path.display()
-        )));
+        return Err(PlotError::NothingToPlot(format!("{} has no qm*/qs*/taum*/taus* columns", samples.path.display())));
     }
     Ok(written)
 }
@@ -197,10 +202,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
 /// `qmK`/`qsK` pair; any reading error of [`plot_run`] for the first bad run;
 /// [`PlotError::Io`]/[`PlotError::Draw`] if the file cannot be written.
 pub fn plot_comparison(runs: &[(&str, &Path)], out: &Path) -> Result<PathBuf, PlotError> {
-    let is_png = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let is_png = out.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
     if !is_png {
         return Err(PlotError::NotPng(out.to_path_buf()));
     }
@@ -213,10 +215,7 @@ pub fn plot_comparison(runs: &[(&str, &Path)], out: &Path) -> Result<PathBuf, Pl
         loaded.push((*label, data::Samples::read(&dir.join(SAMPLES_CSV))?));
     }
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|source| PlotError::Io {
-            path: parent.to_path_buf(),
-            source,
-        })?;
+        std::fs::create_dir_all(parent).map_err(|source| PlotError::Io { path: parent.to_path_buf(), source })?;
     }
     figures::comparison(&loaded, out)?;
     Ok(out.to_path_buf())

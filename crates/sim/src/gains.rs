@@ -1,0 +1,135 @@
+//! The gain checks a run needs, from a scenario: Theorem 4.1 per side for the paper's
+//! controller, the design rule of [34] per side for the baseline.
+
+use std::fmt::Write as _;
+
+use teleop_core::gains::{check_baseline, check_paper, Condition, PaperReport};
+use teleop_core::Robot;
+use teleop_scenario::{ControllerKind, RobotSpec, Scenario};
+
+/// The result of checking a scenario's gains for one controller.
+#[derive(Debug, Clone)]
+pub struct GainReport {
+    pub controller: ControllerKind,
+    /// Theorem 4.1, master then slave (paper's controller).
+    pub paper: Vec<PaperReport>,
+    /// [34]'s rule, per side (baseline).
+    pub baseline: Vec<(&'static str, Vec<Condition>)>,
+}
+
+impl GainReport {
+    pub fn for_scenario(s: &Scenario, controller: ControllerKind) -> GainReport {
+        let dt = s.period_s();
+        match controller {
+            ControllerKind::Paper => GainReport {
+                controller,
+                // Each side's P2 must cover the rate of the delay on what it *receives*.
+                paper: vec![
+                    check_paper("master", &s.paper_master, s.tau_max_nm, s.delay_slave_to_master.max_rate(), dt),
+                    check_paper("slave", &s.paper_slave, s.tau_max_nm, s.delay_master_to_slave.max_rate(), dt),
+                ],
+                baseline: vec![],
+            },
+            ControllerKind::Baseline => {
+                let gamma: Vec<f64> = match &s.robot {
+                    RobotSpec::Phantom(r) => r.max_gravity_torque().iter().copied().collect(),
+                    RobotSpec::Planar(r) => r.max_gravity_torque().iter().copied().collect(),
+                };
+                let conds = |side| match gamma.len() {
+                    3 => check_baseline(
+                        side,
+                        &s.baseline,
+                        s.tau_max_nm,
+                        &teleop_core::Vector::<3>::from_column_slice(&gamma),
+                    ),
+                    _ => check_baseline(
+                        side,
+                        &s.baseline,
+                        s.tau_max_nm,
+                        &teleop_core::Vector::<2>::from_column_slice(&gamma),
+                    ),
+                };
+                GainReport { controller, paper: vec![], baseline: vec![conds("master"), conds("slave")] }
+            }
+        }
+    }
+
+    /// True when every condition holds (and, for the paper's controller, a theta exists).
+    pub fn proven(&self) -> bool {
+        self.paper.iter().all(PaperReport::proven) && self.baseline.iter().all(|(_, c)| c.iter().all(|c| c.holds))
+    }
+
+    /// The conditions that fail, one line each.
+    pub fn failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for r in &self.paper {
+            for c in r.conditions.iter().filter(|c| !c.holds) {
+                out.push(format!("{}: {} ({} {} {} is false)", r.side, c.name, c.lhs, c.relation, c.rhs));
+            }
+            if r.theta_interval.is_none() {
+                out.push(format!("{}: no theta > 0 satisfies Theorem 4.1's conditions (20)", r.side));
+            }
+        }
+        for (side, conds) in &self.baseline {
+            for c in conds.iter().filter(|c| !c.holds) {
+                out.push(format!("{side}: {} ({} {} {} is false)", c.name, c.lhs, c.relation, c.rhs));
+            }
+        }
+        out
+    }
+
+    /// A human-readable report of every condition with its numbers.
+    pub fn render(&self) -> String {
+        let mut s = String::new();
+        let line = |s: &mut String, c: &Condition| {
+            let _ = writeln!(
+                s,
+                "  [{}] {:<70} {:>12.6} {:<2} {:<12.6}",
+                if c.holds { " ok " } else { "FAIL" },
+                c.name,
+                c.lhs,
+                c.relation,
+                c.rhs
+            );
+        };
+        for r in &self.paper {
+            let _ = writeln!(s, "Theorem 4.1 (20), {} side:", r.side);
+            for c in &r.conditions {
+                line(&mut s, c);
+            }
+            match r.theta_interval {
+                Some((lo, hi)) => {
+                    let _ = writeln!(s, "  feasible theta: ({lo}, {hi:.6})");
+                }
+                None => {
+                    let _ = writeln!(s, "  feasible theta: empty (not proven stable)");
+                }
+            }
+        }
+        for (side, conds) in &self.baseline {
+            let _ = writeln!(s, "[34] design rule gamma_i + Kp <= tau_M, {side} side:");
+            for c in conds {
+                line(&mut s, c);
+            }
+        }
+        let _ = writeln!(s, "{}", if self.proven() { "all conditions hold" } else { "some conditions FAIL" });
+        s
+    }
+
+    /// A JSON form for `summary.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let cond = |c: &Condition| serde_json::json!({"condition": c.name, "lhs": c.lhs, "relation": c.relation, "rhs": c.rhs, "holds": c.holds});
+        serde_json::json!({
+            "controller": self.controller.as_str(),
+            "proven": self.proven(),
+            "paper": self.paper.iter().map(|r| serde_json::json!({
+                "side": r.side,
+                "theta_interval": r.theta_interval.map(|(a, b)| vec![a, b]),
+                "conditions": r.conditions.iter().map(cond).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+            "baseline": self.baseline.iter().map(|(side, c)| serde_json::json!({
+                "side": side, "conditions": c.iter().map(cond).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+        })
+    }
+}

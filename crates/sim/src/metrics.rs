@@ -1,0 +1,83 @@
+//! Tracking metrics (MODEL.md section 7): sync error `q_m - q_s` and the delayed errors `e_m`,
+//! `e_s` as RMS and max per joint over the second half of the run; largest `|tau|` per joint;
+//! share of ticks with `|tau| > 0.95 tau_M` on any joint.
+
+use serde::{Deserialize, Serialize};
+
+/// Per-side values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerSide<T> {
+    pub master: T,
+    pub slave: T,
+}
+
+/// RMS and max of a per-joint signal.
+#[derive(Debug, Clone, Default)]
+pub struct Accumulator {
+    sum_sq: Vec<f64>,
+    max_abs: Vec<f64>,
+    count: u64,
+}
+
+impl Accumulator {
+    pub fn new(joints: usize) -> Self {
+        Accumulator { sum_sq: vec![0.0; joints], max_abs: vec![0.0; joints], count: 0 }
+    }
+
+    pub fn add(&mut self, x: impl IntoIterator<Item = f64>) {
+        for (i, v) in x.into_iter().enumerate() {
+            self.sum_sq[i] += v * v;
+            self.max_abs[i] = self.max_abs[i].max(v.abs());
+        }
+        self.count += 1;
+    }
+
+    pub fn rms(&self) -> Vec<f64> {
+        self.sum_sq.iter().map(|s| if self.count == 0 { 0.0 } else { (s / self.count as f64).sqrt() }).collect()
+    }
+
+    pub fn max(&self) -> Vec<f64> {
+        self.max_abs.clone()
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
+/// Largest `|tau|` per joint and the share of ticks near saturation.
+#[derive(Debug, Clone)]
+pub struct TorqueStats {
+    max_abs: Vec<f64>,
+    saturated: u64,
+    count: u64,
+    threshold: f64,
+}
+
+impl TorqueStats {
+    pub fn new(joints: usize, tau_max: f64) -> Self {
+        TorqueStats { max_abs: vec![0.0; joints], saturated: 0, count: 0, threshold: 0.95 * tau_max }
+    }
+
+    pub fn add(&mut self, tau: impl IntoIterator<Item = f64>) {
+        let mut sat = false;
+        for (i, v) in tau.into_iter().enumerate() {
+            self.max_abs[i] = self.max_abs[i].max(v.abs());
+            sat |= v.abs() > self.threshold;
+        }
+        self.saturated += sat as u64;
+        self.count += 1;
+    }
+
+    pub fn max_abs(&self) -> Vec<f64> {
+        self.max_abs.clone()
+    }
+
+    pub fn saturated_fraction(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.saturated as f64 / self.count as f64
+        }
+    }
+}
