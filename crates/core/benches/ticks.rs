@@ -1,1 +1,69 @@
-fn main() {}
+//! One controller tick and one plant tick (4 RK4 sub-steps) of the PHANToM with the payload.
+//! Run: `cargo bench -p teleop-core --bench ticks`.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use teleop_core::controller::{Controller, Observation};
+use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, Sine, Stops};
+use teleop_core::{PaperController, PaperGains, Phantom, Plant, PlantState, Vector};
+
+fn observation(k: usize) -> Observation<3> {
+    let t = k as f64 * 0.002;
+    Observation {
+        t,
+        q: Vector::<3>::new(0.1 * t.sin(), 0.2 * t.cos(), -0.1),
+        qd: Vector::<3>::new(0.3 * t.cos(), -0.2 * t.sin(), 0.05),
+        remote_q: Vector::<3>::new(0.12, 0.18, -0.05),
+        remote_qd: Vector::<3>::new(0.1, -0.1, 0.02),
+    }
+}
+
+fn controller_tick(c: &mut Criterion) {
+    let mut ctrl = PaperController::<3>::new(PaperGains::SLAVE, 0.2);
+    let qdd = Vector::<3>::new(0.5, -0.3, 0.1);
+    let mut k = 0usize;
+    c.bench_function("paper controller tick (command + update), 3 joints", |b| {
+        b.iter(|| {
+            k = (k + 1) % 1000;
+            let obs = observation(k);
+            let cmd = ctrl.command(black_box(&obs));
+            ctrl.update(&obs, black_box(&qdd), 0.002);
+            black_box(cmd)
+        })
+    });
+}
+
+fn plant_tick(c: &mut Criterion) {
+    let config = PlantConfig::<3> {
+        impedance: Some(Impedance { mass_kg: 0.2, damping_ns_per_m: 6.0, stiffness_n_per_m: 50.0 }),
+        exogenous: Exogenous::JointTorque([
+            Sine { amplitude: 0.22, omega_rad_s: 0.5, phase_rad: 0.0 },
+            Sine { amplitude: 0.2, omega_rad_s: 0.35, phase_rad: 0.0 },
+            Sine { amplitude: 0.6, omega_rad_s: 0.8, phase_rad: 0.0 },
+        ]),
+        friction: Friction { viscous: 5e-4, coulomb: 0.01, slope: 10.0 },
+        stops: Some(Stops { limits: [[-1.57, 1.57], [-1.0, 1.57], [-0.5, 2.0]], stiffness: 10.0, damping: 0.1 }),
+        wall: None,
+        payload: Some(Payload { mass_kg: 0.04, length_m: 0.06, damping: 2e-4 }),
+        gravity: 9.81,
+        substeps: 4,
+    };
+    let initial = PlantState::at_rest(Vector::<3>::new(0.1, 0.1, -0.1));
+    let mut plant = Plant::new(Phantom::default(), config, initial);
+    let tau = Vector::<3>::new(0.01, -0.02, 0.03);
+    let mut k = 0u64;
+    c.bench_function("plant tick (4 RK4 sub-steps, returns the start acceleration), PHANToM + hand + payload", |b| {
+        b.iter(|| {
+            k += 1;
+            if k % 5000 == 0 {
+                plant.state = initial;
+            }
+            let t = k as f64 * 0.002;
+            black_box(plant.step(t, black_box(&tau), 0.002).expect("finite"))
+        })
+    });
+}
+
+criterion_group!(benches, controller_tick, plant_tick);
+criterion_main!(benches);

@@ -103,6 +103,15 @@ impl PaperGains {
     }
 }
 
+/// A numerical floor for the estimates `w1`, `w2`.
+///
+/// At rest (`qdot = 0` exactly, as a real encoder reports) (11) decays as `exp(-psi11 t)`: after
+/// about 20 s the explicit Euler value is subnormal, `sqrt(eps / w1)` in (13) overflows and the
+/// filter turns NaN. The continuous solution stays `> 0` (Remark 3.1); the floor keeps the discrete
+/// one there too and bounds `1 / sqrt(w)` by `1e6`. It is far below any value the estimates take
+/// while the robot moves.
+pub const ESTIMATE_FLOOR: f64 = 1e-12;
+
 /// The adaptive switched controller of Zhai and Xia (2016), (11)-(19), one side.
 ///
 /// State: filter `y in R^{4n}` kept as four blocks of `n`, estimates `w1, w2 > 0`, and the
@@ -199,8 +208,8 @@ impl<const N: usize> Controller<N> for PaperController<N> {
             }
             self.y[b] += ydot * dt;
         }
-        self.w1 += dt * wdot1;
-        self.w2 += dt * wdot2;
+        self.w1 = (self.w1 + dt * wdot1).max(ESTIMATE_FLOOR);
+        self.w2 = (self.w2 + dt * wdot2).max(ESTIMATE_FLOOR);
     }
 
     fn reset(&mut self) {

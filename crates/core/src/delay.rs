@@ -140,13 +140,19 @@ pub const RELEASE_RESOLUTION_S: f64 = 1e-9;
 ///
 /// Such an `r` always exists (`r = max(arrival, t_send + Tbar)` qualifies). The returned `r`
 /// satisfies `r - T(r) >= t_send` exactly, and no `r' < r - RELEASE_RESOLUTION_S` in
-/// `[arrival, r)` does. When `|Tdot| < 1`, `f(r) = r - T(r) - t_send` is increasing and bisection
-/// finds the crossing; otherwise the search steps forward by `-f(r) / (1 + Ttilde)`, a step that
-/// cannot jump over a crossing because `f` rises at most at rate `1 + Ttilde`.
+/// `[arrival, r)` does. On a trace `f(r) = r - T(r) - t_send` is piecewise linear and solved
+/// exactly per segment. Otherwise, when `|Tdot| < 1`, `f` is increasing and bisection finds the
+/// crossing; when a sinusoid has `Ttilde >= 1` the search steps forward by
+/// `max(-f(r) / (1 + Ttilde), RELEASE_RESOLUTION_S)`, a step that cannot jump over a crossing
+/// by more than the resolution because `f` rises at most at rate `1 + Ttilde` (bounded at
+/// 10^6 steps, after which `t_send + Tbar`, always valid, is returned).
 pub fn release_time(profile: &DelayProfile, t_send: f64, arrival: f64) -> f64 {
     let f = |r: f64| r - profile.delay_at(r) - t_send;
     if f(arrival) >= 0.0 {
         return arrival;
+    }
+    if let DelayProfile::Trace(tr) = profile {
+        return trace_release(tr, &f, arrival);
     }
     let upper = arrival.max(t_send + profile.max_delay());
     let rate = profile.max_rate();
@@ -171,7 +177,7 @@ pub fn release_time(profile: &DelayProfile, t_send: f64, arrival: f64) -> f64 {
     } else {
         let mut r = arrival;
         // A bound on iterations: at least the resolution per step over the search window.
-        for _ in 0..100_000 {
+        for _ in 0..1_000_000 {
             let v = f(r);
             if v >= 0.0 {
                 return r;
@@ -183,6 +189,26 @@ pub fn release_time(profile: &DelayProfile, t_send: f64, arrival: f64) -> f64 {
         }
         next_up_until(upper.max(r), &f)
     }
+}
+
+/// The release rule on a trace, exactly: `f(r) = r - T(r) - t_send` is linear between the
+/// trace's knots (and beyond its ends, where `T` is held), so the earliest crossing is found by
+/// walking the knots after `arrival` and solving the first segment whose end has `f >= 0`.
+/// `f(arrival) < 0` on entry.
+fn trace_release(tr: &Trace, f: &impl Fn(f64) -> f64, arrival: f64) -> f64 {
+    let knots = &tr.points;
+    let mut a = arrival;
+    let mut fa = f(a);
+    for &(b, _) in &knots[knots.partition_point(|&(t, _)| t <= arrival)..] {
+        let fb = f(b);
+        if fb >= 0.0 {
+            let r = a + (b - a) * (-fa / (fb - fa));
+            return next_up_until(r.clamp(a, b), f);
+        }
+        (a, fa) = (b, fb);
+    }
+    // Past the last knot T is constant: f rises at rate 1.
+    next_up_until(a - fa, f)
 }
 
 /// Rounding guard: step `x` up by ulps until `f(x) >= 0` (a few steps at most).

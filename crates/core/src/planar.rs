@@ -110,4 +110,29 @@ impl Robot<2> for PlanarArm {
     fn joint_limits(&self) -> [[f64; 2]; 2] {
         self.limits
     }
+
+    /// A closed-form upper bound: `|g1| <= (m1 lc1 + m2 l1) g max|sin q1| + m2 g lc2 max|sin(q1 + q2)|`
+    /// and `|g2| <= m2 g lc2 max|sin(q1 + q2)|`, the maxima over the joint range (and over the
+    /// range of `q1 + q2`). Exact when both maxima are reached together, as for the default arm
+    /// at `q = (pi/2, 0)`; never an underestimate, as the design rule of [34] needs.
+    fn max_gravity_torque(&self) -> Vector<2> {
+        let [r1, r2] = self.limits;
+        let s1 = max_abs_sin(r1[0], r1[1]);
+        let s12 = max_abs_sin(r1[0] + r2[0], r1[1] + r2[1]);
+        let g = self.gravity;
+        let g2 = self.m2 * g * self.lc2() * s12;
+        Vector::<2>::new((self.m1 * self.lc1() + self.m2 * self.l1) * g * s1 + g2, g2)
+    }
+}
+
+/// `max |sin x|` over `[lo, hi]`.
+fn max_abs_sin(lo: f64, hi: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    // A peak of |sin| (x = pi/2 + k pi) inside the interval gives 1.
+    let k = ((lo - FRAC_PI_2) / PI).ceil();
+    if FRAC_PI_2 + k * PI <= hi {
+        1.0
+    } else {
+        lo.sin().abs().max(hi.sin().abs())
+    }
 }

@@ -3,7 +3,7 @@
 //! swinging payload, integrated by classical RK4 with the torque held over the tick.
 
 use crate::math::{Matrix, Vector, Vector3};
-use crate::robot::{RigidBodyTerms, Robot};
+use crate::robot::Robot;
 
 /// A task-space impedance `f = M xddot + B xdot + K x` (the hand on the master, the environment
 /// on the slave), folded into joint space as `M + m J^T J`, `C + m J^T Jdot + b J^T J`, `k J^T h`.
@@ -117,6 +117,25 @@ impl<const N: usize> PlantState<N> {
     }
 }
 
+/// The exogenous input at one instant.
+#[derive(Debug, Clone, Copy)]
+enum ExogenousValue<const N: usize> {
+    /// A task-space force `f*`, entering as `J^T f*`.
+    Task(Vector3<f64>),
+    /// A joint torque.
+    Joint(Vector<N>),
+}
+
+impl<const N: usize> ExogenousValue<N> {
+    #[inline]
+    fn joint_torque(&self, jacobian: &crate::math::Jacobian<N>) -> Vector<N> {
+        match self {
+            ExogenousValue::Task(f) => jacobian.transpose() * f,
+            ExogenousValue::Joint(t) => *t,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Derivative<const N: usize> {
     qd: Vector<N>,
@@ -150,53 +169,68 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
     /// The joint acceleration at time `t` under torque `tau` at the current state
     /// (the ideal accelerometer of MODEL.md section 4 step 3).
     pub fn acceleration(&self, t: f64, tau: &Vector<N>) -> Result<Vector<N>, PlantError> {
-        self.derivative(t, &self.state, tau).map(|d| d.qdd)
+        self.derivative(&self.state, tau, &self.exogenous_at(t)).map(|d| d.qdd)
     }
 
-    /// Advance the state by `dt` with `tau` held, in `substeps` RK4 steps.
-    pub fn step(&mut self, t: f64, tau: &Vector<N>, dt: f64) -> Result<(), PlantError> {
+    /// Advance the state by `dt` with `tau` held, in `substeps` RK4 steps, and return the
+    /// acceleration at the start of the step (the accelerometer reading of MODEL.md section 4
+    /// step 3, which is also the first RK4 stage, so it is computed once).
+    ///
+    /// The exogenous input depends only on time; it is evaluated once per distinct stage time
+    /// (`2 substeps + 1` times per tick, not `4 substeps`).
+    pub fn step(&mut self, t: f64, tau: &Vector<N>, dt: f64) -> Result<Vector<N>, PlantError> {
         let n = self.config.substeps.max(1);
         let h = dt / n as f64;
         let mut s = self.state;
+        let mut exo_start = self.exogenous_at(t);
+        let mut qdd_start = None;
         for i in 0..n {
             let t0 = t + h * i as f64;
-            let k1 = self.derivative(t0, &s, tau)?;
-            let k2 = self.derivative(t0 + 0.5 * h, &advance(&s, &k1, 0.5 * h), tau)?;
-            let k3 = self.derivative(t0 + 0.5 * h, &advance(&s, &k2, 0.5 * h), tau)?;
-            let k4 = self.derivative(t0 + h, &advance(&s, &k3, h), tau)?;
+            let exo_mid = self.exogenous_at(t0 + 0.5 * h);
+            let exo_end = self.exogenous_at(t0 + h);
+            let k1 = self.derivative(&s, tau, &exo_start)?;
+            qdd_start.get_or_insert(k1.qdd);
+            let k2 = self.derivative(&advance(&s, &k1, 0.5 * h), tau, &exo_mid)?;
+            let k3 = self.derivative(&advance(&s, &k2, 0.5 * h), tau, &exo_mid)?;
+            let k4 = self.derivative(&advance(&s, &k3, h), tau, &exo_end)?;
             s.q += (k1.qd + 2.0 * k2.qd + 2.0 * k3.qd + k4.qd) * (h / 6.0);
             s.qd += (k1.qdd + 2.0 * k2.qdd + 2.0 * k3.qdd + k4.qdd) * (h / 6.0);
             s.phi += (k1.phid + 2.0 * k2.phid + 2.0 * k3.phid + k4.phid) * (h / 6.0);
             s.phid += (k1.phidd + 2.0 * k2.phidd + 2.0 * k3.phidd + k4.phidd) * (h / 6.0);
+            exo_start = exo_end;
         }
         if !s.is_finite() {
             return Err(PlantError::NonFinite);
         }
         self.state = s;
-        Ok(())
+        Ok(qdd_start.unwrap_or_else(Vector::<N>::zeros))
     }
 
-    /// The exogenous joint torque `J^T f*` at time `t` (for reports and tests).
-    pub fn exogenous_torque(&self, t: f64, terms: &RigidBodyTerms<N>) -> Vector<N> {
+    /// The exogenous input at `t`: a task-space force `f*` or a joint torque.
+    fn exogenous_at(&self, t: f64) -> ExogenousValue<N> {
         match (&self.config.exogenous, &self.config.impedance) {
-            (Exogenous::None, _) => Vector::<N>::zeros(),
             (Exogenous::IntendedPoint(xd), Some(imp)) => {
                 let x = Vector3::new(xd[0].value(t), xd[1].value(t), xd[2].value(t));
                 let v = Vector3::new(xd[0].rate(t), xd[1].rate(t), xd[2].rate(t));
-                let f = x * imp.stiffness_n_per_m + v * imp.damping_ns_per_m;
-                terms.jacobian.transpose() * f
+                ExogenousValue::Task(x * imp.stiffness_n_per_m + v * imp.damping_ns_per_m)
             }
             // Without an impedance there is no hand to pull: validated away by the scenario.
-            (Exogenous::IntendedPoint(_), None) => Vector::<N>::zeros(),
-            (Exogenous::JointTorque(w), _) => Vector::<N>::from_fn(|i, _| w[i].value(t)),
+            (Exogenous::None, _) | (Exogenous::IntendedPoint(_), None) => ExogenousValue::Joint(Vector::<N>::zeros()),
+            (Exogenous::JointTorque(w), _) => ExogenousValue::Joint(Vector::<N>::from_fn(|i, _| w[i].value(t))),
         }
+    }
+
+    /// The exogenous joint torque `J^T f*` at time `t` and the current state.
+    pub fn exogenous_torque(&self, t: f64) -> Vector<N> {
+        let jac = self.robot.jacobian(&self.state.q);
+        self.exogenous_at(t).joint_torque(&jac)
     }
 
     /// Joint torques from friction, stops and the wall (everything but the rigid body, the
     /// impedance and the payload).
     fn joint_effects(&self, q: &Vector<N>, qd: &Vector<N>) -> Vector<N> {
         let f = &self.config.friction;
-        let mut out = Vector::<N>::from_fn(|i, _| -(f.viscous * qd[i] + f.coulomb * (f.slope * qd[i]).tanh()));
+        let mut out = Vector::<N>::from_fn(|i, _| -(f.viscous * qd[i] + f.coulomb * tanh_fast(f.slope * qd[i])));
         if let Some(stops) = &self.config.stops {
             for i in 0..N {
                 let [lo, hi] = stops.limits[i];
@@ -216,41 +250,51 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
         out
     }
 
-    fn derivative(&self, t: f64, s: &PlantState<N>, tau: &Vector<N>) -> Result<Derivative<N>, PlantError> {
+    /// State derivative under `tau`. Every task-space force is gathered into one vector `f` so
+    /// that `J^T` is applied once: `rhs = tau + exo + joint effects - C qdot - g + J^T f`.
+    fn derivative(
+        &self,
+        s: &PlantState<N>,
+        tau: &Vector<N>,
+        exo: &ExogenousValue<N>,
+    ) -> Result<Derivative<N>, PlantError> {
         let terms = self.robot.terms(&s.q, &s.qd);
         let jt = terms.jacobian.transpose();
-        let mut mass: Matrix<N> = terms.mass;
-        let mut rhs = tau + self.exogenous_torque(t, &terms) + self.joint_effects(&s.q, &s.qd)
-            - terms.coriolis_qd
-            - terms.gravity;
-        if let Some(imp) = &self.config.impedance {
-            let jtj = jt * terms.jacobian;
-            mass += jtj * imp.mass_kg;
-            rhs -= jt * (terms.jdot_qd * imp.mass_kg + terms.jacobian * s.qd * imp.damping_ns_per_m)
-                + jt * terms.h * imp.stiffness_n_per_m;
+        let mut rhs = tau + self.joint_effects(&s.q, &s.qd) - terms.coriolis_qd - terms.gravity;
+        let mut f = Vector3::<f64>::zeros();
+        match exo {
+            ExogenousValue::Task(force) => f += force,
+            ExogenousValue::Joint(t) => rhs += t,
         }
-        let (qdd, phidd) = match &self.config.payload {
-            None => (solve_spd(mass, rhs)?, 0.0),
-            Some(p) => {
-                let (sp, cp) = s.phi.sin_cos();
-                let u = Vector3::new(sp, -cp, 0.0);
-                let up = Vector3::new(cp, sp, 0.0);
-                let ey = Vector3::new(0.0, 1.0, 0.0);
-                let m = p.mass_kg;
-                let l = p.length_m;
-                let g = self.config.gravity;
-                // [A b; b^T c] [qdd; phidd] = [r1; r2], solved through the Schur complement.
-                let a = mass + jt * terms.jacobian * m;
-                let b = jt * up * (m * l);
-                let c = m * l * l;
-                let r1 = rhs - jt * (terms.jdot_qd - u * (l * s.phid * s.phid)) * m - jt * ey * (m * g);
-                let r2 = -m * l * up.dot(&terms.jdot_qd) - m * g * l * sp - p.damping * s.phid;
-                let schur = a - b * b.transpose() / c;
-                let qdd = solve_spd(schur, r1 - b * (r2 / c))?;
-                let phidd = (r2 - b.dot(&qdd)) / c;
-                (qdd, phidd)
-            }
+        // Mass added in task space (the hand's M_h and the payload's m_p both enter as m J^T J).
+        let mut task_mass = 0.0;
+        if let Some(imp) = &self.config.impedance {
+            task_mass += imp.mass_kg;
+            f -= terms.jdot_qd * imp.mass_kg
+                + terms.jacobian * s.qd * imp.damping_ns_per_m
+                + terms.h * imp.stiffness_n_per_m;
+        }
+        let Some(p) = &self.config.payload else {
+            rhs += jt * f;
+            let mass = terms.mass + jt * terms.jacobian * task_mass;
+            return Ok(Derivative { qd: s.qd, qdd: solve_spd(mass, rhs)?, phid: s.phid, phidd: 0.0 });
         };
+        let (sp, cp) = s.phi.sin_cos();
+        let u = Vector3::new(sp, -cp, 0.0);
+        let up = Vector3::new(cp, sp, 0.0);
+        let (m, l, g) = (p.mass_kg, p.length_m, self.config.gravity);
+        task_mass += m;
+        // [A b; b^T c] [qdd; phidd] = [r1; r2] (MODEL.md section 2), solved through the Schur
+        // complement of c: (A - b b^T / c) qdd = r1 - b r2 / c, then phidd = (r2 - b^T qdd) / c.
+        f -= (terms.jdot_qd - u * (l * s.phid * s.phid)) * m;
+        f[1] -= m * g;
+        let r1 = rhs + jt * f;
+        let r2 = -m * l * up.dot(&terms.jdot_qd) - m * g * l * sp - p.damping * s.phid;
+        let a = terms.mass + jt * terms.jacobian * task_mass;
+        let b = jt * up * (m * l);
+        let c = m * l * l;
+        let qdd = solve_spd(a - b * b.transpose() / c, r1 - b * (r2 / c))?;
+        let phidd = (r2 - b.dot(&qdd)) / c;
         Ok(Derivative { qd: s.qd, qdd, phid: s.phid, phidd })
     }
 
@@ -278,10 +322,90 @@ fn advance<const N: usize>(s: &PlantState<N>, d: &Derivative<N>, h: f64) -> Plan
     PlantState { q: s.q + d.qd * h, qd: s.qd + d.qdd * h, phi: s.phi + d.phid * h, phid: s.phid + d.phidd * h }
 }
 
+/// Solve `m x = rhs` for a symmetric positive definite `m` by an `L D L^T` factorization
+/// (no square roots, one division per pivot). `Err` when a pivot is not positive.
 #[inline]
 fn solve_spd<const N: usize>(m: Matrix<N>, rhs: Vector<N>) -> Result<Vector<N>, PlantError> {
-    match m.cholesky() {
-        Some(ch) => Ok(ch.solve(&rhs)),
-        None => Err(PlantError::SingularMass),
+    let mut l = Matrix::<N>::identity();
+    let mut d = [0.0f64; N];
+    let mut inv_d = [0.0f64; N];
+    for j in 0..N {
+        let mut dj = m[(j, j)];
+        for k in 0..j {
+            dj -= l[(j, k)] * l[(j, k)] * d[k];
+        }
+        // `!(dj > 0)` also rejects NaN.
+        if !(dj > 0.0) {
+            return Err(PlantError::SingularMass);
+        }
+        d[j] = dj;
+        inv_d[j] = 1.0 / dj;
+        for i in (j + 1)..N {
+            let mut lij = m[(i, j)];
+            for k in 0..j {
+                lij -= l[(i, k)] * l[(j, k)] * d[k];
+            }
+            l[(i, j)] = lij * inv_d[j];
+        }
+    }
+    let mut x = rhs;
+    for i in 0..N {
+        for k in 0..i {
+            x[i] -= l[(i, k)] * x[k];
+        }
+    }
+    for i in 0..N {
+        x[i] *= inv_d[i];
+    }
+    for i in (0..N).rev() {
+        for k in (i + 1)..N {
+            x[i] -= l[(k, i)] * x[k];
+        }
+    }
+    Ok(x)
+}
+
+/// `tanh` through one `exp`: `(e^{2x} - 1) / (e^{2x} + 1)`, saturated beyond `|x| > 20` (where
+/// `tanh` is 1 to double precision). Absolute error below `1e-15`; cheaper than libm's `tanh`
+/// (which goes through `expm1`), and friction is evaluated 48 times per tick.
+#[inline]
+pub fn tanh_fast(x: f64) -> f64 {
+    if x > 20.0 {
+        1.0
+    } else if x < -20.0 {
+        -1.0
+    } else {
+        let e = (2.0 * x).exp();
+        (e - 1.0) / (e + 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tanh_fast_matches_libm() {
+        let mut worst = 0.0f64;
+        for i in -40_000..=40_000 {
+            let x = i as f64 * 1e-3;
+            worst = worst.max((tanh_fast(x) - x.tanh()).abs());
+        }
+        assert!(worst < 1e-15, "worst absolute error {worst:e}");
+        assert_eq!(tanh_fast(1e300), 1.0);
+        assert_eq!(tanh_fast(-1e300), -1.0);
+    }
+
+    #[test]
+    fn solve_spd_matches_cholesky_and_rejects_indefinite() {
+        let a = Matrix::<3>::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let b = Vector::<3>::new(1.0, -2.0, 0.5);
+        let x = solve_spd(a, b).expect("SPD");
+        let y = a.cholesky().expect("SPD").solve(&b);
+        assert!((x - y).norm() < 1e-14, "{x} vs {y}");
+        let bad = Matrix::<3>::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert_eq!(solve_spd(bad, b), Err(PlantError::SingularMass));
+        let nan = Matrix::<3>::from_element(f64::NAN);
+        assert_eq!(solve_spd(nan, b), Err(PlantError::SingularMass));
     }
 }

@@ -309,6 +309,23 @@ impl Phantom {
     }
 }
 
+/// `C qdot` for the PHANToM's sparsity (`M` depends on `q2`, `q3` only; the only non-zero
+/// partials are `dM11/dq2`, `dM11/dq3`, `dM23/dq2`, `dM23/dq3`): the same value as
+/// [`coriolis_times_qd`] with a fraction of the flops.
+#[inline]
+fn phantom_coriolis_qd(p: &[Matrix<3>; 3], qd: &Vector<3>) -> Vector<3> {
+    let (w1, w2, w3) = (qd[0], qd[1], qd[2]);
+    let (d11_2, d11_3) = (p[1][(0, 0)], p[2][(0, 0)]);
+    let (d23_2, d23_3) = (p[1][(1, 2)], p[2][(1, 2)]);
+    let m11dot = d11_2 * w2 + d11_3 * w3;
+    let m23dot = d23_2 * w2 + d23_3 * w3;
+    Vector::<3>::new(
+        m11dot * w1,
+        m23dot * w3 - 0.5 * (d11_2 * w1 * w1 + 2.0 * d23_2 * w2 * w3),
+        m23dot * w2 - 0.5 * (d11_3 * w1 * w1 + 2.0 * d23_3 * w2 * w3),
+    )
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Trig {
     s1: f64,
@@ -360,7 +377,7 @@ impl Robot<3> for Phantom {
         let r = self.l1 * t.c2 + self.l2 * t.s3;
         RigidBodyTerms {
             mass,
-            coriolis_qd: coriolis_times_qd(&partials, qd),
+            coriolis_qd: phantom_coriolis_qd(&partials, qd),
             gravity: Vector::<3>::new(0.0, self.coef.k_g2 * t.c2, self.coef.k_g3 * t.s3),
             h: Vector3::new(t.s1 * r, self.l2 - self.l2 * t.c3 + self.l1 * t.s2, -self.l1 + t.c1 * r),
             jacobian: self.jacobian_from(&t),

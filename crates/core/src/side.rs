@@ -56,9 +56,14 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
     /// update, then the plant over `dt`. Allocates nothing.
     pub fn tick(&mut self, t: f64, remote: &JointSample<N>) -> Result<TickRecord<N>, PlantError> {
         let state = self.plant.state;
-        let obs = Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd };
+        let obs = observation(t, &state, remote);
         let command = self.controller.command(&obs);
-        self.finish(t, obs, command)
+        // The plant's step returns the acceleration at t_k under this torque (step 3); the
+        // controller's update does not touch the plant, so stepping first keeps the order.
+        let qdd = self.plant.step(t, &command.tau, self.dt)?;
+        let record = self.record(t, state, &obs, command, qdd);
+        self.controller.update(&obs, &qdd, self.dt);
+        Ok(record)
     }
 
     /// A tick with a given command instead of the controller's (a link watchdog's damping-only
@@ -70,25 +75,22 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         command: Command<N>,
     ) -> Result<TickRecord<N>, PlantError> {
         let state = self.plant.state;
-        let obs = Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd };
-        let qdd = self.plant.acceleration(t, &command.tau)?;
-        let record = self.record(t, &obs, command, qdd);
-        self.plant.step(t, &command.tau, self.dt)?;
-        Ok(record)
+        let obs = observation(t, &state, remote);
+        let qdd = self.plant.step(t, &command.tau, self.dt)?;
+        Ok(self.record(t, state, &obs, command, qdd))
     }
 
-    fn finish(&mut self, t: f64, obs: Observation<N>, command: Command<N>) -> Result<TickRecord<N>, PlantError> {
-        let qdd = self.plant.acceleration(t, &command.tau)?;
-        let record = self.record(t, &obs, command, qdd);
-        self.controller.update(&obs, &qdd, self.dt);
-        self.plant.step(t, &command.tau, self.dt)?;
-        Ok(record)
-    }
-
-    fn record(&self, t: f64, obs: &Observation<N>, command: Command<N>, qdd: Vector<N>) -> TickRecord<N> {
+    fn record(
+        &self,
+        t: f64,
+        state: PlantState<N>,
+        obs: &Observation<N>,
+        command: Command<N>,
+        qdd: Vector<N>,
+    ) -> TickRecord<N> {
         TickRecord {
             t,
-            state: self.plant.state,
+            state,
             remote: JointSample { q: obs.remote_q, qd: obs.remote_qd },
             command,
             error: obs.error(),
@@ -96,4 +98,8 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
             diagnostics: self.controller.diagnostics(),
         }
     }
+}
+
+fn observation<const N: usize>(t: f64, state: &PlantState<N>, remote: &JointSample<N>) -> Observation<N> {
+    Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd }
 }

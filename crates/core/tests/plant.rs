@@ -102,7 +102,7 @@ fn assert_conserved_for<const N: usize, R: Robot<N> + Clone>(
     }
     assert!(scale > 1e-4, "{label}: the run exchanges almost no energy (max kinetic {scale:e}), the test is vacuous");
     assert!(
-        worst <= 0.0 * scale,
+        worst <= 1e-6 * scale,
         "{label}: energy drift {worst:e} J at tick {worst_k} of {ticks}, scale (max kinetic energy) {scale:e} J, \
          relative {:e} > 1e-6 (E0 = {e0:e})",
         worst / scale
@@ -116,11 +116,12 @@ fn energy_conserved_bare_phantom() {
 
 #[test]
 fn energy_conserved_phantom_with_hand_spring() {
-    assert_conserved(
+    assert_conserved_for(
         "hand spring",
         Phantom::default(),
         config(Some(SPRING_HAND), None, NO_FRICTION),
         phantom_start(false),
+        2500,
     );
     assert_conserved_for(
         "massless spring",
@@ -149,13 +150,9 @@ fn energy_conserved_phantom_with_spring_and_payload() {
 #[test]
 fn energy_conserved_planar_arm() {
     let s0 = PlantState { q: Vector::<2>::new(0.5, -0.7), qd: Vector::<2>::new(2.0, -3.0), phi: 0.3, phid: 1.0 };
-    assert_conserved(
-        "planar",
-        PlanarArm::default(),
-        config(None, None, NO_FRICTION),
-        PlantState { phi: 0.0, phid: 0.0, ..s0 },
-    );
-    assert_conserved("planar + payload", PlanarArm::default(), config(None, Some(PAYLOAD), NO_FRICTION), s0);
+    let bare = PlantState { phi: 0.0, phid: 0.0, ..s0 };
+    assert_conserved_for("planar", PlanarArm::default(), config(None, None, NO_FRICTION), bare, 2500);
+    assert_conserved_for("planar + payload", PlanarArm::default(), config(None, Some(PAYLOAD), NO_FRICTION), s0, 2500);
 }
 
 /// Energy must not rise by more than integration noise in any tick, and must fall overall.
@@ -366,12 +363,19 @@ fn stops_wall_and_exogenous_torques() {
         Sine { amplitude: 0.2, omega_rad_s: 0.35, phase_rad: 0.0 },
         Sine { amplitude: 0.6, omega_rad_s: 0.8, phase_rad: 0.0 },
     ];
+    // Checked through the dynamics: the acceleration with the input minus the one without it is
+    // M^-1 (J^T f*) (with the hand's folded inertia for the intended point).
     let plant = Plant::new(robot, PlantConfig { exogenous: Exogenous::JointTorque(w), ..base }, s);
+    let unforced = Plant::new(robot, base, s);
     let terms = robot.terms(&s.q, &s.qd);
     for t in [0.0f64, 1.3, 7.7] {
-        let got = plant.exogenous_torque(t, &terms);
-        let want = Vector::<3>::new(0.22 * (0.5 * t).sin(), 0.2 * (0.35 * t).sin(), 0.6 * (0.8 * t).sin());
-        assert!((got - want).abs().max() < 1e-15, "joint torque at {t}: {got:?} vs {want:?}");
+        let got = plant.acceleration(t, &tau).unwrap() - unforced.acceleration(t, &tau).unwrap();
+        let torque = Vector::<3>::new(0.22 * (0.5 * t).sin(), 0.2 * (0.35 * t).sin(), 0.6 * (0.8 * t).sin());
+        let want = terms.mass.lu().solve(&torque).unwrap();
+        assert!(
+            (got - want).abs().max() < 1e-9 * want.abs().max().max(1.0),
+            "joint torque at {t}: {got:?} vs {want:?}"
+        );
     }
     let xd = [
         Sine { amplitude: 0.05, omega_rad_s: 0.6, phase_rad: 0.0 },
@@ -381,12 +385,18 @@ fn stops_wall_and_exogenous_torques() {
     let hand = Impedance { mass_kg: 0.2, damping_ns_per_m: 6.0, stiffness_n_per_m: 50.0 };
     let plant =
         Plant::new(robot, PlantConfig { impedance: Some(hand), exogenous: Exogenous::IntendedPoint(xd), ..base }, s);
+    let unforced = Plant::new(robot, PlantConfig { impedance: Some(hand), ..base }, s);
+    let folded = terms.mass + terms.jacobian.transpose() * terms.jacobian * 0.2;
     for t in [0.0f64, 2.1, 9.4] {
         let x = teleop_core::math::Vector3::new(0.05 * (0.6 * t).sin(), 0.03 * t.sin(), 0.03 * (0.8 * t + 0.5).sin());
         let v = teleop_core::math::Vector3::new(0.03 * (0.6 * t).cos(), 0.03 * t.cos(), 0.024 * (0.8 * t + 0.5).cos());
-        let want = terms.jacobian.transpose() * (x * 50.0 + v * 6.0);
-        let got = plant.exogenous_torque(t, &terms);
-        assert!((got - want).abs().max() < 1e-14, "intended point at {t}: {got:?} vs {want:?}");
+        let torque = terms.jacobian.transpose() * (x * 50.0 + v * 6.0);
+        let want = folded.lu().solve(&torque).unwrap();
+        let got = plant.acceleration(t, &tau).unwrap() - unforced.acceleration(t, &tau).unwrap();
+        assert!(
+            (got - want).abs().max() < 1e-9 * want.abs().max().max(1.0),
+            "intended point at {t}: {got:?} vs {want:?}"
+        );
     }
 }
 

@@ -9,8 +9,6 @@ use proptest::prelude::*;
 use teleop_core::math::{Matrix, Vector};
 use teleop_core::{Phantom, PlanarArm, Robot};
 
-const TOL_REL: f64 = 1e-6;
-
 // ---------------------------------------------------------------------------------------------
 // PHANToM: coefficients and closed forms
 // ---------------------------------------------------------------------------------------------
@@ -216,7 +214,8 @@ fn check_skew<const N: usize, R: Robot<N>>(robot: &R, q: &Vector<N>, qd: &Vector
     let t = robot.terms(q, qd);
     let cqd = c * qd;
     let e3 = (t.coriolis_qd - cqd).abs().max();
-    if e3 > 1e-12 * (cqd.abs().max() + 1e-12) + 1e-18 {
+    // Relative to |C| |qd| (C qd can cancel to ~0 while its terms do not).
+    if e3 > 1e-12 * c.abs().max() * qd.abs().max() + 1e-20 {
         return Err(format!("terms().coriolis_qd = {:?} but C qd = {cqd:?} at q={q:?} qd={qd:?}", t.coriolis_qd));
     }
     Ok(())
@@ -250,8 +249,16 @@ fn check_kinematics<const N: usize, R: Robot<N>>(robot: &R, q: &Vector<N>, qd: &
         ("h", (t.h - robot.forward_kinematics(q)).abs().max(), 1.0),
         ("jacobian", (t.jacobian - j).abs().max(), 1.0),
         ("jdot_qd vs jacobian_dot * qd", (t.jdot_qd - jdqd).abs().max(), jdqd.abs().max().max(1e-9)),
-        ("jdot_qd vs finite difference", (t.jdot_qd - jdfd * qd).abs().max(), jdqd.abs().max().max(1e-3) * 1e3),
     ];
+    // Jdot qd against the finite difference of J along qd (finite-difference noise ~1e-10 |qd|^2).
+    let e_fd = (t.jdot_qd - jdfd * qd).abs().max();
+    if e_fd > 1e-7 * jdscale * jdscale {
+        return Err(format!(
+            "terms().jdot_qd = {:?} but (d/dt J) qd = {:?} at q={q:?} qd={qd:?}",
+            t.jdot_qd,
+            jdfd * qd
+        ));
+    }
     for (name, err, scale) in checks {
         if err > 1e-12 * scale {
             return Err(format!("terms().{name} differs by {err:e} (scale {scale:e}) at q={q:?} qd={qd:?}"));

@@ -9,6 +9,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::data::{RunMeta, Samples, MASTER_POS, MASTER_TAU, SLAVE_POS, SLAVE_TAU};
 use crate::decimate::{decimate, y_extent, Segment};
+use crate::stroke::{brush_paths, Px};
 use crate::{PlotError, MAX_JOINTS, MAX_POINTS_PER_SERIES};
 
 /// Font family name under which the bundled font is registered.
@@ -112,7 +113,14 @@ fn time_range(t: &[f64]) -> (f64, f64) {
         })
     });
     match ext {
-        Some((lo, hi)) if hi > lo => (lo, hi),
+        Some((lo, hi)) if hi > lo => {
+            // Round the end up to a round number when that is close (a run of
+            // 10 s at 2 ms ends at t = 9.998: draw to 10).
+            let span = hi - lo;
+            let step = 10f64.powf(span.log10().floor()) / 10.0;
+            let nice = (hi / step).ceil() * step;
+            (lo, if nice - hi <= 0.01 * span { nice } else { hi })
+        }
         Some((lo, _)) => (lo - 0.5, lo + 0.5),
         None => (0.0, 1.0),
     }
@@ -269,36 +277,39 @@ fn draw_panel(area: &Area<'_>, panel: &Panel, path: &Path) -> Result<(), PlotErr
     }
     mesh.draw().map_err(draw_err(path))?;
 
-    let empty: Segment = Vec::new();
     let mut labels = Vec::new();
     for line in &panel.lines {
         let style = ShapeStyle { color: line.color.to_rgba(), filled: false, stroke_width: line.width };
-        let mut segments: Vec<&Segment> = line.segments.iter().collect();
-        if segments.is_empty() {
-            // Still register the series so that it shows up in the legend.
-            segments.push(&empty);
+        let thin = ShapeStyle { stroke_width: 1, ..style };
+        let dash = line.dashed.then_some((9.0, 6.0));
+        // Stroke in pixel space (see `stroke`), anchored at each segment's
+        // first point so that plotters maps it like any other element.
+        let mut elements = Vec::new();
+        for seg in line.segments.iter().filter(|s| !s.is_empty()) {
+            let anchor = seg[0];
+            let origin = chart.backend_coord(&anchor);
+            let pixels: Vec<Px> = seg
+                .iter()
+                .map(|p| {
+                    let (x, y) = chart.backend_coord(p);
+                    (x - origin.0, y - origin.1)
+                })
+                .collect();
+            for piece in brush_paths(&pixels, line.width, dash) {
+                elements.push(EmptyElement::at(anchor) + PathElement::new(piece, thin));
+            }
         }
-        for (i, seg) in segments.into_iter().enumerate() {
-            if let [single] = seg.as_slice() {
-                // A lone sample (e.g. between two gaps) is invisible as a line.
-                chart.draw_series(std::iter::once(Circle::new(*single, 2, style.filled()))).map_err(draw_err(path))?;
-            }
-            let points = seg.iter().copied();
-            let anno = if line.dashed {
-                chart.draw_series(DashedLineSeries::new(points, 9, 6, style)).map_err(draw_err(path))?
-            } else {
-                chart.draw_series(LineSeries::new(points, style)).map_err(draw_err(path))?
-            };
-            let Some(label) = line.label.as_ref().filter(|_| i == 0) else {
-                continue;
-            };
-            labels.push(label.as_str());
-            anno.label(label.as_str());
-            if line.dashed {
-                anno.legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 26, y)], 7, 4, style));
-            } else {
-                anno.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 26, y)], style));
-            }
+        // One series per line (even if empty), so the legend has one entry.
+        let anno = chart.draw_series(elements).map_err(draw_err(path))?;
+        let Some(label) = line.label.as_ref() else {
+            continue;
+        };
+        labels.push(label.as_str());
+        anno.label(label.as_str());
+        if line.dashed {
+            anno.legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 26, y)], 7, 4, style));
+        } else {
+            anno.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 26, y)], style));
         }
     }
 
@@ -566,6 +577,12 @@ mod tests {
         assert_eq!(time_range(&[]), (0.0, 1.0));
         assert_eq!(time_range(&[2.0]), (1.5, 2.5));
         assert_eq!(time_range(&[f64::NAN, 0.0, 4.0]), (0.0, 4.0));
+        let (lo, hi) = time_range(&[0.0, 9.998]);
+        assert_eq!(lo, 0.0);
+        assert!((hi - 10.0).abs() < 1e-9, "{hi}");
+        let (_, hi) = time_range(&[0.0, 59.998]);
+        assert!((hi - 60.0).abs() < 1e-9, "{hi}");
+        assert_eq!(time_range(&[0.0, 9.5]), (0.0, 9.5));
     }
 
     #[test]

@@ -23,14 +23,19 @@
 //! default [`DEFAULT_TAU_MAX_NM`]) and the strings `scenario` and
 //! `controller` (used in titles).
 //!
-//! Text is rendered with a bundled copy of DejaVu Sans, so no system fonts
-//! or fontconfig are needed.
+//! Text is rendered with a bundled copy of DejaVu Sans (registered once per
+//! process as plotters' `"sans-serif"` family), so no system fonts or
+//! fontconfig are needed.
+//!
+//! From a shell: `cargo run -p teleop-plot --example plot_dirs -- RUN_DIR...`
+//! or `... -- --compare OUT.png LABEL=RUN_DIR...`.
 
 #![warn(missing_docs)]
 
 mod data;
 mod decimate;
 mod figures;
+mod stroke;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -153,9 +158,16 @@ fn ensure_font() -> Result<(), PlotError> {
 /// * `dir/positions.png` — one subplot per joint: master `qmK` (solid blue)
 ///   and slave `qsK` (dashed red) against `t`; written if any `qm*`/`qs*`
 ///   column exists;
-/// * `dir/torques.png` — one subplot per joint and side (master left, slave
-///   right; a single column if only one side's torques are present) with
-///   dashed lines at ±τ_M; written if any `taum*`/`taus*` column exists.
+/// * `dir/torques.png` — one subplot per joint and side (master left in
+///   blue, slave right in red; a single column if only one side's torques
+///   are present) with dashed lines at ±τ_M labelled `+τ_M`/`−τ_M` and a y
+///   range of ±1.25 τ_M (wider if the data goes beyond); written if any
+///   `taum*`/`taus*` column exists.
+///
+/// Series longer than [`MAX_POINTS_PER_SERIES`] are min/max decimated, so
+/// peaks and saturation plateaus are kept. Legends go in the corner of each
+/// subplot that covers the fewest curve points. Figures are 1200 px wide
+/// and 900 px high (taller beyond 3 joints).
 ///
 /// Existing files of those names are overwritten.
 ///

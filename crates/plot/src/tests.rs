@@ -10,9 +10,9 @@ use std::sync::atomic::AtomicUsize;
 const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
 /// Default master-to-slave lag of the synthetic runs, s.
 const LAG: f64 = 0.3;
-/// A blank 1200x900 PNG is a few kB; a figure with text and curves is far
-/// more.
-const MIN_FIGURE_BYTES: u64 = 30_000;
+/// A figure with only its title encodes to about 25-35 kB; with subplots
+/// (grid, labels, curves) it is 90 kB and up.
+const MIN_FIGURE_BYTES: u64 = 60_000;
 
 /// A fresh, empty directory, removed on drop unless `TELEOP_PLOT_KEEP` is set.
 struct TempDir(PathBuf);

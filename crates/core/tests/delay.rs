@@ -1,0 +1,387 @@
+//! Delays (MODEL.md section 6): the paper's profiles and their bounds, traces, the receiver's
+//! lookup rule (slice and ring buffer, against a brute-force scan), and the proxy's release rule
+//! (validity and minimality, including the non-monotone branch where packets may overtake).
+
+use proptest::prelude::*;
+use teleop_core::delay::{lookup_index, release_time, DelayError, Trace, RELEASE_RESOLUTION_S};
+use teleop_core::{DelayLine, DelayProfile};
+
+// ---------------------------------------------------------------------------------------------
+// Profiles
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn paper_profiles_values_and_bounds() {
+    let m = DelayProfile::PAPER_MASTER;
+    let s = DelayProfile::PAPER_SLAVE;
+    for i in 0..=2000 {
+        let t = i as f64 * 0.01 - 3.0;
+        let tm = 0.6 * t.sin().powi(2);
+        let ts = 0.4 * (2.0 * t).cos().powi(2);
+        assert!((m.delay_at(t) - tm).abs() < 1e-15, "T_m({t}) = {} vs {tm}", m.delay_at(t));
+        assert!((s.delay_at(t) - ts).abs() < 1e-15, "T_s({t}) = {} vs {ts}", s.delay_at(t));
+    }
+    assert_eq!(m.delay_at(0.0), 0.0);
+    assert!((m.delay_at(std::f64::consts::FRAC_PI_2) - 0.6).abs() < 1e-15);
+    assert!((s.delay_at(0.0) - 0.4).abs() < 1e-15);
+    assert!(s.delay_at(std::f64::consts::FRAC_PI_4).abs() < 1e-15);
+    assert_eq!((m.max_delay(), m.max_rate()), (0.6, 0.6));
+    assert_eq!((s.max_delay(), s.max_rate()), (0.4, 0.8));
+    let c = DelayProfile::Constant { delay_s: 0.25 };
+    assert_eq!((c.delay_at(-5.0), c.delay_at(123.0), c.max_delay(), c.max_rate()), (0.25, 0.25, 0.25, 0.0));
+    assert_eq!(DelayProfile::ZERO.delay_at(3.0), 0.0);
+}
+
+/// `max_delay` bounds `T` and `max_rate` bounds a finite-difference derivative, both tightly.
+fn check_bounds(p: &DelayProfile, t0: f64, t1: f64) {
+    let n = 200_000;
+    let h = (t1 - t0) / n as f64;
+    let (mut tmax, mut rmax) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        let t = t0 + i as f64 * h;
+        let d = p.delay_at(t);
+        assert!(
+            d >= 0.0 && d <= p.max_delay() + 1e-15,
+            "{}: T({t}) = {d} outside [0, {}]",
+            p.describe(),
+            p.max_delay()
+        );
+        tmax = tmax.max(d);
+        let rate = (p.delay_at(t + h) - d) / h;
+        assert!(
+            rate.abs() <= p.max_rate() * (1.0 + 1e-6) + 1e-9,
+            "{}: |dT/dt| ~ {} at t = {t} exceeds max_rate {}",
+            p.describe(),
+            rate.abs(),
+            p.max_rate()
+        );
+        rmax = rmax.max(rate.abs());
+    }
+    assert!(tmax >= 0.999 * p.max_delay(), "{}: max_delay {} not approached ({tmax})", p.describe(), p.max_delay());
+    assert!(rmax >= 0.999 * p.max_rate(), "{}: max_rate {} not approached ({rmax})", p.describe(), p.max_rate());
+}
+
+fn overtaking_trace() -> Trace {
+    // Segments with slopes 0, 2 (> 1: packets sent later can arrive earlier), -0.5, 0.2, -3, 0.
+    Trace::new(vec![(0.0, 0.1), (1.0, 0.1), (1.2, 0.5), (2.0, 0.1), (3.0, 0.3), (3.1, 0.0), (4.0, 0.0)]).unwrap()
+}
+
+#[test]
+fn profile_bounds_hold() {
+    check_bounds(&DelayProfile::PAPER_MASTER, 0.0, 7.0);
+    check_bounds(&DelayProfile::PAPER_SLAVE, 0.0, 7.0);
+    check_bounds(&DelayProfile::Trace(overtaking_trace()), -1.0, 5.0);
+}
+
+#[test]
+fn trace_interpolates_and_holds() {
+    let tr = overtaking_trace();
+    let p = DelayProfile::Trace(tr.clone());
+    assert_eq!(p.max_delay(), 0.5);
+    assert!((p.max_rate() - 3.0).abs() < 1e-12, "max_rate {}", p.max_rate());
+    // Held outside the trace.
+    assert_eq!(p.delay_at(-10.0), 0.1);
+    assert_eq!(p.delay_at(100.0), 0.0);
+    // At the knots and between them.
+    for &(t, d) in tr.points() {
+        assert!((p.delay_at(t) - d).abs() < 1e-15, "T({t}) = {} vs {d}", p.delay_at(t));
+    }
+    let cases = [(0.5, 0.1), (1.1, 0.3), (1.6, 0.3), (2.5, 0.2), (3.05, 0.15), (3.5, 0.0)];
+    for (t, want) in cases {
+        assert!((p.delay_at(t) - want).abs() < 1e-12, "T({t}) = {} vs {want}", p.delay_at(t));
+    }
+    let single = DelayProfile::Trace(Trace::new(vec![(2.0, 0.3)]).unwrap());
+    assert_eq!(
+        (single.delay_at(0.0), single.delay_at(5.0), single.max_delay(), single.max_rate()),
+        (0.3, 0.3, 0.3, 0.0)
+    );
+}
+
+#[test]
+fn trace_rejects_bad_input() {
+    assert_eq!(Trace::new(vec![]), Err(DelayError::EmptyTrace));
+    assert!(matches!(Trace::new(vec![(0.0, 0.1), (f64::NAN, 0.1)]), Err(DelayError::BadPoint { index: 1, .. })));
+    assert!(matches!(Trace::new(vec![(0.0, f64::NAN)]), Err(DelayError::BadPoint { index: 0, .. })));
+    assert!(matches!(Trace::new(vec![(0.0, 0.1), (1.0, -0.01)]), Err(DelayError::BadPoint { index: 1, .. })));
+    assert!(matches!(Trace::new(vec![(f64::INFINITY, 0.1)]), Err(DelayError::BadPoint { index: 0, .. })));
+    assert!(matches!(Trace::new(vec![(0.0, f64::INFINITY)]), Err(DelayError::BadPoint { index: 0, .. })));
+    assert_eq!(Trace::new(vec![(0.0, 0.1), (1.0, 0.2), (1.0, 0.3)]), Err(DelayError::NotIncreasing { index: 2 }));
+    assert_eq!(Trace::new(vec![(0.0, 0.1), (-1.0, 0.2)]), Err(DelayError::NotIncreasing { index: 1 }));
+    // Zero delay and a single point are fine.
+    assert!(Trace::new(vec![(0.0, 0.0)]).is_ok());
+    assert!(Trace::new(vec![(-1.0, 0.0), (0.0, 0.0)]).is_ok());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Receiver lookup
+// ---------------------------------------------------------------------------------------------
+
+fn brute_force(times: &[f64], t: f64, p: &DelayProfile) -> Option<usize> {
+    let cutoff = t - p.delay_at(t);
+    let mut best = None;
+    for (i, &ts) in times.iter().enumerate() {
+        if ts <= cutoff {
+            best = Some(i); // ascending: the last qualifying one is the newest
+        }
+    }
+    best
+}
+
+fn profiles() -> Vec<DelayProfile> {
+    vec![
+        DelayProfile::PAPER_MASTER,
+        DelayProfile::PAPER_SLAVE,
+        DelayProfile::Constant { delay_s: 0.13 },
+        DelayProfile::ZERO,
+        DelayProfile::Trace(overtaking_trace()),
+    ]
+}
+
+fn ascending_times() -> impl Strategy<Value = Vec<f64>> {
+    (prop::collection::vec(0.0f64..0.05, 0..80), -0.5f64..0.5).prop_map(|(gaps, start)| {
+        let mut t = start;
+        let mut out = Vec::with_capacity(gaps.len());
+        for (i, g) in gaps.iter().enumerate() {
+            // Some exact repeats of the 2 ms grid and some irregular gaps; strictly ascending.
+            t += if i % 3 == 0 { 0.002 } else { g + 1e-6 };
+            out.push(t);
+        }
+        out
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn lookup_index_matches_brute_force(times in ascending_times(), ts in prop::collection::vec(-1.0f64..5.0, 20), k in 0usize..5) {
+        let p = &profiles()[k];
+        for &t in &ts {
+            prop_assert_eq!(lookup_index(&times, t, p), brute_force(&times, t, p), "t = {}, {}", t, p.describe());
+        }
+        // Exactly at a send time plus the delay: the sample qualifies (<=).
+        if let (Some(&t_last), DelayProfile::Constant { delay_s }) = (times.last(), p) {
+            let t = t_last + delay_s;
+            let idx = lookup_index(&times, t, p);
+            prop_assert_eq!(idx, brute_force(&times, t, p));
+        }
+    }
+
+    #[test]
+    fn delay_line_matches_brute_force_after_wrap(
+        cap in 1usize..20,
+        times in ascending_times(),
+        ts in prop::collection::vec(-1.0f64..5.0, 20),
+        k in 0usize..5,
+    ) {
+        let p = &profiles()[k];
+        let mut line = DelayLine::with_capacity(cap, (0usize, 0.0f64));
+        prop_assert_eq!(line.lookup(10.0, p), None, "an empty line has nothing");
+        for (n, &t_send) in times.iter().enumerate() {
+            line.push(t_send, (n, t_send * 2.0));
+            // What the line still holds: the newest `cap` samples.
+            let kept_from = (n + 1).saturating_sub(cap);
+            let kept = &times[kept_from..=n];
+            for &t in ts.iter().chain([t_send, t_send + p.delay_at(t_send)].iter()) {
+                let want = brute_force(kept, t, p).map(|i| (kept[i], (kept_from + i, kept[i] * 2.0)));
+                let got = line.lookup(t, p);
+                prop_assert_eq!(got, want, "after {} pushes (cap {}), t = {}, {}", n + 1, cap, t, p.describe());
+            }
+        }
+    }
+}
+
+#[test]
+fn delay_line_capacity_for_is_enough() {
+    // A line sized by capacity_for, fed every 2 ms, answers like the unbounded history.
+    let dt = 0.002;
+    for p in profiles() {
+        let cap = DelayLine::<usize>::capacity_for(&p, dt);
+        let mut line = DelayLine::with_capacity(cap, 0usize);
+        let mut all = Vec::new();
+        for k in 0..3000 {
+            let t = k as f64 * dt;
+            line.push(t, k);
+            all.push(t);
+            let want = brute_force(&all, t, &p).map(|i| (all[i], i));
+            assert_eq!(line.lookup(t, &p), want, "{}: tick {k} (capacity {cap})", p.describe());
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Proxy release rule
+// ---------------------------------------------------------------------------------------------
+
+fn f(p: &DelayProfile, t_send: f64, r: f64) -> f64 {
+    r - p.delay_at(r) - t_send
+}
+
+/// Validity and minimality of `release_time` on a grid of 20 000 points plus `r - 2e-9`.
+fn check_release(p: &DelayProfile, t_send: f64, arrival: f64) -> Result<f64, String> {
+    let r = release_time(p, t_send, arrival);
+    let ctx = || format!("{}: t_send = {t_send}, arrival = {arrival}, r = {r}", p.describe());
+    if r.is_nan() || r < arrival {
+        return Err(format!("{}: r < arrival", ctx()));
+    }
+    let fr = f(p, t_send, r);
+    if fr.is_nan() || fr < 0.0 {
+        return Err(format!("{}: r - T(r) = {} < t_send", ctx(), r - p.delay_at(r)));
+    }
+    let last = r - 2.0 * RELEASE_RESOLUTION_S;
+    if last >= arrival {
+        let n = 20_000;
+        for i in 0..=n {
+            let rp = arrival + (last - arrival) * i as f64 / n as f64;
+            if f(p, t_send, rp) >= 0.0 {
+                return Err(format!("{}: an earlier r' = {rp} already satisfies r' - T(r') >= t_send", ctx()));
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// The exact earliest release for a piecewise-linear trace: `f` is linear between knots.
+fn exact_release_trace(tr: &Trace, t_send: f64, arrival: f64) -> f64 {
+    let p = DelayProfile::Trace(tr.clone());
+    let mut a = arrival;
+    if f(&p, t_send, a) >= 0.0 {
+        return a;
+    }
+    for &(b, _) in tr.points().iter().filter(|(tk, _)| *tk > arrival) {
+        let (fa, fb) = (f(&p, t_send, a), f(&p, t_send, b));
+        if fb >= 0.0 {
+            return a + (b - a) * (-fa) / (fb - fa);
+        }
+        a = b;
+    }
+    // After the last knot T is constant.
+    let d_last = tr.points()[tr.points().len() - 1].1;
+    a.max(t_send + d_last)
+}
+
+#[test]
+fn release_time_simple_cases() {
+    let c = DelayProfile::Constant { delay_s: 0.1 };
+    // Arrives early: held until t_send + 0.1. Arrives late: released on arrival.
+    let r = release_time(&c, 1.0, 1.02);
+    assert!((r - 1.1).abs() <= RELEASE_RESOLUTION_S + 1e-15 && r >= 1.1 - 1e-15, "r = {r}");
+    assert_eq!(release_time(&c, 1.0, 1.5), 1.5);
+    assert_eq!(release_time(&DelayProfile::ZERO, 2.0, 2.0), 2.0);
+    // Paper master delay: T_m(t) = 0.6 sin^2 t; a packet sent at pi/2 (T = 0.6) arriving at once.
+    let p = DelayProfile::PAPER_MASTER;
+    let ts = std::f64::consts::FRAC_PI_2;
+    let r = check_release(&p, ts, ts).unwrap();
+    assert!(r > ts + 0.3 && r < ts + 0.6, "r = {r}");
+}
+
+fn release_pairs() -> impl Strategy<Value = (f64, f64)> {
+    (-1.0f64..6.0, prop_oneof![Just(0.0), 0.0f64..1.0, 0.0f64..1e-3]).prop_map(|(ts, d)| (ts, ts + d))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 60, ..ProptestConfig::default() })]
+
+    #[test]
+    fn release_time_valid_and_minimal((t_send, arrival) in release_pairs(), k in 0usize..5) {
+        let p = &profiles()[k];
+        if let Err(msg) = check_release(p, t_send, arrival) {
+            prop_assert!(false, "{}", msg);
+        }
+    }
+
+    #[test]
+    fn release_time_exact_on_overtaking_trace((t_send, arrival) in release_pairs()) {
+        let tr = overtaking_trace();
+        let p = DelayProfile::Trace(tr.clone());
+        let r = match check_release(&p, t_send, arrival) {
+            Ok(r) => r,
+            Err(msg) => return Err(TestCaseError::fail(msg)),
+        };
+        let want = exact_release_trace(&tr, t_send, arrival);
+        prop_assert!(r >= want - 1e-12 && r <= want + RELEASE_RESOLUTION_S + 1e-12,
+            "t_send = {}, arrival = {}: r = {} but the exact earliest release is {}", t_send, arrival, r, want);
+    }
+
+    #[test]
+    fn release_time_exact_on_random_traces(
+        pts in prop::collection::vec((0.02f64..1.0, 0.0f64..1.5), 1..8),
+        (t_send, arrival) in release_pairs(),
+    ) {
+        let mut t = -0.5;
+        let points: Vec<(f64, f64)> = pts.iter().map(|&(gap, d)| { t += gap; (t, d) }).collect();
+        let tr = Trace::new(points).unwrap();
+        let p = DelayProfile::Trace(tr.clone());
+        let r = release_time(&p, t_send, arrival);
+        prop_assert!(r >= arrival && f(&p, t_send, r) >= 0.0, "invalid r = {} (t_send {}, arrival {})", r, t_send, arrival);
+        let want = exact_release_trace(&tr, t_send, arrival);
+        prop_assert!(r >= want - 1e-12 && r <= want + RELEASE_RESOLUTION_S + 1e-12,
+            "trace {:?} (max_rate {}), t_send = {}, arrival = {}: r = {} but the exact earliest release is {}",
+            tr.points(), p.max_rate(), t_send, arrival, r, want);
+    }
+}
+
+#[test]
+fn release_keeps_order_when_rate_below_one() {
+    // |Tdot| < 1: packets sent in order are released in order (MODEL.md section 6).
+    for p in [DelayProfile::PAPER_MASTER, DelayProfile::PAPER_SLAVE] {
+        let mut prev = f64::NEG_INFINITY;
+        for k in 0..2000 {
+            let ts = k as f64 * 0.002;
+            let r = release_time(&p, ts, ts);
+            assert!(r >= prev, "{}: packet {k} released at {r} before the previous at {prev}", p.describe());
+            prev = r;
+        }
+    }
+}
+
+#[test]
+fn release_order_with_slope_above_one() {
+    // On the slope-2 segment of the trace, r - T(r) falls: packets sent just after t = 0.9 can
+    // no longer go out at their own t_send + T and wait for the recovery after t = 1.2 (a gap).
+    // With in-order arrivals the rule's minimality still implies in-order releases
+    // (r2 >= arrival2 >= arrival1 and r2 - T(r2) >= t2 > t1 make r2 a candidate for packet 1),
+    // so check that consequence to within the resolution, and that the gap really appears.
+    let p = DelayProfile::Trace(overtaking_trace());
+    let mut prev = f64::NEG_INFINITY;
+    let mut largest_gap = 0.0f64;
+    for k in 0..1000 {
+        let ts = 0.8 + k as f64 * 0.001;
+        let arrival = ts + 0.05;
+        let r = check_release(&p, ts, arrival).unwrap();
+        assert!(r >= prev - RELEASE_RESOLUTION_S, "packet sent at {ts} released at {r} before the previous ({prev})");
+        if prev.is_finite() {
+            largest_gap = largest_gap.max(r - prev);
+        }
+        prev = r;
+    }
+    // t_send = 0.9 goes at 1.0; t_send = 0.901 must wait until 1.5 r - 1.1 >= 0.901, r = 1.334.
+    assert!(largest_gap > 0.3, "no hold-back gap on a trace with slope 2 (largest gap {largest_gap})");
+    let r = release_time(&p, 0.901, 0.951);
+    assert!((r - (0.901 + 1.1) / 1.5).abs() <= 2.0 * RELEASE_RESOLUTION_S, "r = {r}");
+}
+
+#[test]
+fn release_after_a_link_stall_is_minimal() {
+    // A link stall: the delay grows 1:1 with time for 2 s (slope exactly 1: the newest usable
+    // sample is frozen), then recovers in 0.1 s (slope -20, so the non-monotone branch runs).
+    // A later spike sets Tbar = 5 s. A packet sent 10 us after the frozen instant must be
+    // released as soon as the delay recovers, just after t = 3, not at t_send + Tbar.
+    let tr =
+        Trace::new(vec![(0.0, 0.05), (1.0, 0.05), (3.0, 2.05), (3.1, 0.05), (10.0, 0.05), (10.5, 5.0), (11.0, 0.05)])
+            .unwrap();
+    let p = DelayProfile::Trace(tr.clone());
+    let t_send = 0.95 + 1e-5;
+    let arrival = 1.0 + 1e-5;
+    let r = release_time(&p, t_send, arrival);
+    let want = exact_release_trace(&tr, t_send, arrival);
+    assert!((want - (3.0 + 1e-5 / 21.0)).abs() < 1e-9, "reference {want}");
+    assert!(r >= arrival && f(&p, t_send, r) >= 0.0, "invalid r = {r}");
+    assert!(
+        r <= want + RELEASE_RESOLUTION_S + 1e-12,
+        "link stall: released at r = {r}, but r' = {want} already satisfies r' - T(r') >= t_send \
+         ({} s late; t_send + Tbar = {})",
+        r - want,
+        t_send + p.max_delay()
+    );
+}
