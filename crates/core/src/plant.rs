@@ -334,8 +334,8 @@ fn solve_spd<const N: usize>(m: Matrix<N>, rhs: Vector<N>) -> Result<Vector<N>, 
         for k in 0..j {
             dj -= l[(j, k)] * l[(j, k)] * d[k];
         }
-        // `!(dj > 0)` also rejects NaN.
-        if !(dj > 0.0) {
+        // Rejects NaN as well as non-positive pivots.
+        if dj.is_nan() || dj <= 0.0 {
             return Err(PlantError::SingularMass);
         }
         d[j] = dj;
