@@ -12,8 +12,10 @@ use teleop_core::{PlanarArm, Vector};
 use crate::raw::*;
 use crate::{ConfigError, ControllerKind};
 
-/// The robot both sides use.
+/// The robot both sides use. (Built once per run; the size difference of the variants is of no
+/// consequence.)
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub enum RobotSpec {
     Phantom(Phantom),
     Planar(PlanarArm),
