@@ -84,7 +84,7 @@ impl GainReport {
         let line = |s: &mut String, c: &Condition| {
             let _ = writeln!(
                 s,
-                "  [{}] {:<70} {:>12.6} {:<2} {:<12.6}",
+                "  [{}] {:<84} {:>12.6} {:<2} {:<12.6}",
                 if c.holds { " ok " } else { "FAIL" },
                 c.name,
                 c.lhs,
