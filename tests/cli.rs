@@ -1,2 +1,273 @@
 //! Black-box tests of the `teleop` executable.
 mod util;
+
+use util::{comparison_with, config, is_png, json_at, read_json, teleop};
+
+/// Rows of `samples.csv` for 2 s at the shipped 500 Hz.
+const TWO_SECOND_ROWS: usize = 1000;
+
+/// A path as a command-line argument (temp dirs and the checkout have UTF-8 paths).
+fn path_str(p: &std::path::Path) -> String {
+    p.to_str().expect("UTF-8 path").to_string()
+}
+
+#[test]
+fn sim_writes_samples_summary_and_plots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let r = teleop(["sim", &path_str(&config("comparison")), "--duration", "2", "--out", &path_str(&out)]);
+    r.expect_code(0);
+
+    let csv = std::fs::read_to_string(out.join("samples.csv")).expect("samples.csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), TWO_SECOND_ROWS + 1, "header + one line per tick");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    for col in ["t", "qm1", "qm3", "qs1", "qs3", "taum1", "taus3", "em1", "es3"] {
+        assert!(header.contains(&col), "header lacks {col}: {header:?}");
+    }
+    for (i, l) in lines.iter().enumerate().skip(1) {
+        assert_eq!(l.split(',').count(), header.len(), "line {} has the wrong width", i + 1);
+    }
+
+    let summary = read_json(&out.join("summary.json"));
+    for key in [
+        "scenario",
+        "controller",
+        "duration_s",
+        "ticks",
+        "rms_sync_error_rad",
+        "max_sync_error_rad",
+        "rms_error_master_rad",
+        "rms_error_slave_rad",
+        "max_abs_torque_nm.master",
+        "max_abs_torque_nm.slave",
+        "saturated_fraction.master",
+        "saturated_fraction.slave",
+        "wall_time_s",
+        "real_time_factor",
+        "gain_check",
+        "config",
+    ] {
+        assert!(json_at(&summary, key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["scenario"], "comparison");
+    assert_eq!(summary["controller"], "paper", "the file's controller is the default");
+    assert_eq!(summary["ticks"].as_u64(), Some(TWO_SECOND_ROWS as u64));
+    let dur = summary["duration_s"].as_f64().unwrap();
+    assert!((dur - 2.0).abs() < 1e-9, "duration_s = {dur}");
+    assert_eq!(summary["rms_sync_error_rad"].as_array().map(Vec::len), Some(3));
+    assert_eq!(summary["config"]["duration_s"].as_f64(), Some(2.0), "config echoes the --duration override");
+    assert_eq!(summary["gain_check"]["proven"], true);
+    let tau_max = summary["tau_max_nm"].as_f64().unwrap();
+    for side in ["master", "slave"] {
+        for v in summary["max_abs_torque_nm"][side].as_array().unwrap() {
+            assert!(v.as_f64().unwrap() <= tau_max, "{side} torque {v} above tau_M");
+        }
+    }
+
+    assert!(is_png(&out.join("positions.png")), "positions.png");
+    assert!(is_png(&out.join("torques.png")), "torques.png");
+}
+
+#[test]
+fn sim_twice_gives_identical_samples() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for dir in [&a, &b] {
+        teleop([
+            "sim",
+            &path_str(&config("comparison")),
+            "--duration",
+            "2",
+            "--no-plots",
+            "--out",
+            arg(dir),
+        ])
+        .expect_code(0);
+    }
+    let (x, y) = (std::fs::read(a.join("samples.csv")).unwrap(), std::fs::read(b.join("samples.csv")).unwrap());
+    assert!(!x.is_empty());
+    assert!(x == y, "samples.csv differs between two identical runs");
+    assert!(!a.join("positions.png").exists(), "--no-plots wrote a plot");
+}
+
+#[test]
+fn sim_with_baseline_controller() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("base");
+    teleop([
+        "sim",
+        &path_str(&config("comparison")),
+        "--controller",
+        "baseline",
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        &path_str(&out),
+    ])
+    .expect_code(0);
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(summary["controller"], "baseline");
+    assert_eq!(summary["gain_check"]["controller"], "baseline");
+}
+
+#[test]
+fn check_gains_on_shipped_config() {
+    let r = teleop(["check-gains", &path_str(&config("comparison"))]);
+    r.expect_code(0);
+    // MODEL.md section 4: for the paper's gains theta may be anything in (0, 5.5).
+    assert!(r.stdout.contains("feasible theta: (0, 5.5"), "stdout:\n{}", r.stdout);
+    assert!(!r.stdout.contains("FAIL"), "stdout:\n{}", r.stdout);
+}
+
+/// `P2 = 0.5` is below `Ttilde = 0.8` (the bound on `|dT/dt|` of the paper's delays).
+fn p2_too_small(dir: &std::path::Path) -> std::path::PathBuf {
+    comparison_with(dir, "p2.toml", "p2 = 2.0", "p2 = 0.5")
+}
+
+#[test]
+fn check_gains_fails_on_small_p2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = p2_too_small(tmp.path());
+    let r = teleop(["check-gains", &path_str(&path)]);
+    r.expect_code(3);
+    let fail_lines: Vec<&str> = r.stdout.lines().filter(|l| l.contains("FAIL")).collect();
+    assert!(fail_lines.iter().any(|l| l.contains("P2 >= Ttilde")), "stdout:\n{}", r.stdout);
+    assert!(
+        fail_lines.iter().filter(|l| !l.contains("conditions FAIL")).all(|l| l.contains("P2")),
+        "only the P2 condition should fail:\n{}",
+        r.stdout
+    );
+}
+
+#[test]
+fn sim_refuses_unproven_gains_unless_allowed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = p2_too_small(tmp.path());
+    let out = tmp.path().join("refused");
+    let r = teleop([
+        "sim",
+        &path_str(&path),
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        &path_str(&out),
+    ]);
+    r.expect_code(3);
+    assert!(r.stderr.contains("P2 >= Ttilde"), "stderr:\n{}", r.stderr);
+    assert!(!out.join("samples.csv").exists(), "a refused run wrote samples");
+
+    let out = tmp.path().join("allowed");
+    let r = teleop([
+        "sim",
+        &path_str(&path),
+        "--duration",
+        "2",
+        "--no-plots",
+        "--allow-unproven-gains",
+        "--out",
+        &path_str(&out),
+    ]);
+    r.expect_code(0);
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(summary["gains_proven"], false);
+    assert_eq!(summary["gain_check"]["proven"], false);
+}
+
+#[test]
+fn bad_config_exits_2_with_one_message() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = comparison_with(tmp.path(), "bad.toml", "impedance = { mass_kg = 0.2,", "impedance = { foo = 1.0, mass_kg = 0.2,");
+    let out = tmp.path().join("out");
+    let r = teleop(["sim", &path_str(&path), "--duration", "2", "--out", &path_str(&out)]);
+    r.expect_code(2);
+    let lines: Vec<&str> = r.stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one message on stderr:\n{}", r.stderr);
+    let msg = lines[0];
+    assert!(msg.contains(&path.display().to_string()), "names the file: {msg}");
+    assert!(msg.contains("field `master.impedance.foo`"), "names the field: {msg}");
+    assert!(!out.exists(), "no output for a bad file");
+}
+
+#[test]
+fn bad_duration_flag_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let r = teleop([
+        "sim",
+        &path_str(&config("comparison")),
+        "--duration",
+        "-1",
+        "--out",
+        &path_str(&tmp.path().join("out")),
+    ]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("duration_s"), "stderr:\n{}", r.stderr);
+}
+
+#[test]
+fn missing_file_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("no-such.toml");
+    let r = teleop(["sim", &path_str(&path), "--out", &path_str(&tmp.path().join("out"))]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("no-such.toml"), "stderr:\n{}", r.stderr);
+    let r = teleop(["check-gains", &path_str(&path)]);
+    r.expect_code(2);
+}
+
+#[test]
+fn bad_usage_exits_2() {
+    teleop(["no-such-command"]).expect_code(2);
+    teleop(["sim"]).expect_code(2);
+}
+
+#[test]
+fn compare_writes_table_json_and_plot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("cmp");
+    let r = teleop(["compare", &path_str(&config("comparison")), "--duration", "2", "--out", &path_str(&out)]);
+    r.expect_code(0);
+    assert!(r.stdout.contains("paper") && r.stdout.contains("baseline"), "stdout:\n{}", r.stdout);
+    assert!(r.stdout.contains("RMS sync error joint 3"), "stdout:\n{}", r.stdout);
+    let json = read_json(&out.join("comparison.json"));
+    assert_eq!(json["paper"]["controller"], "paper");
+    assert_eq!(json["baseline"]["controller"], "baseline");
+    for side in ["paper", "baseline"] {
+        assert_eq!(json[side]["ticks"].as_u64(), Some(TWO_SECOND_ROWS as u64));
+        // The per-controller summaries agree with the sub-directories' summary.json.
+        let sub = read_json(&out.join(side).join("summary.json"));
+        assert_eq!(sub["rms_sync_error_rad"], json[side]["rms_sync_error_rad"], "{side}");
+    }
+    assert!(is_png(&out.join("sync-error.png")), "sync-error.png");
+}
+
+#[test]
+fn plot_on_sim_output_and_on_empty_dir() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    teleop([
+        "sim",
+        &path_str(&config("comparison")),
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        &path_str(&out),
+    ])
+    .expect_code(0);
+    assert!(!out.join("positions.png").exists());
+    let r = teleop(["plot", &path_str(&out)]);
+    r.expect_code(0);
+    assert!(is_png(&out.join("positions.png")), "positions.png");
+    assert!(is_png(&out.join("torques.png")), "torques.png");
+
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let r = teleop(["plot", &path_str(&empty)]);
+    r.no_panic();
+    assert!(matches!(r.code, Some(c) if c != 0), "plot on an empty dir: exit {:?}", r.code);
+    assert!(!r.stderr.trim().is_empty(), "plot on an empty dir prints a message");
+    assert!(r.stderr.contains("samples.csv"), "the message names the missing file:\n{}", r.stderr);
+}

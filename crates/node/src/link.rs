@@ -1,0 +1,262 @@
+//! The node's UDP endpoint, polled from the tick: a non-blocking socket, fixed buffers, the
+//! newest remote sample by sequence, and counted rejections. Nothing here blocks or allocates.
+
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+
+use serde::Serialize;
+use teleop_core::{JointSample, Vector};
+use teleop_wire::{decode, encode, Kind, StateMessage, MAX_DATAGRAM};
+
+use crate::receiver::{Arrival, SequenceTracker, StreamCounts};
+
+/// Most datagrams handled per tick: a flood cannot stall the tick.
+pub const MAX_DATAGRAMS_PER_POLL: usize = 64;
+
+/// Rejected datagrams, per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Rejections {
+    pub length: u64,
+    pub magic: u64,
+    pub version: u64,
+    pub kind: u64,
+    pub joint_count: u64,
+    pub flags: u64,
+    pub non_finite: u64,
+    /// From an address other than the configured peer.
+    pub wrong_sender: u64,
+    /// From a session the peer has since replaced.
+    pub old_session: u64,
+}
+
+impl Rejections {
+    pub fn total(&self) -> u64 {
+        self.length
+            + self.magic
+            + self.version
+            + self.kind
+            + self.joint_count
+            + self.flags
+            + self.non_finite
+            + self.wrong_sender
+            + self.old_session
+    }
+
+    fn count(&mut self, reason: &str) {
+        match reason {
+            "length" => self.length += 1,
+            "magic" => self.magic += 1,
+            "version" => self.version += 1,
+            "kind" => self.kind += 1,
+            "joint_count" => self.joint_count += 1,
+            "flags" => self.flags += 1,
+            "non_finite" => self.non_finite += 1,
+            "wrong_sender" => self.wrong_sender += 1,
+            _ => self.old_session += 1,
+        }
+    }
+}
+
+/// What one poll of the socket found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PollOutcome {
+    pub fresh: bool,
+    pub rejected: u64,
+    /// The reason of the last rejection, for a rate-limited log line.
+    pub last_reject: Option<&'static str>,
+    pub new_session: Option<u64>,
+}
+
+/// Link settings.
+#[derive(Debug, Clone, Copy)]
+pub struct LinkConfig {
+    pub own_kind: Kind,
+    pub session_id: u64,
+    /// Where to send (the proxy or the peer node).
+    pub peer: SocketAddr,
+    /// Accept datagrams only from this address; `None` accepts any sender.
+    pub accept_from: Option<SocketAddr>,
+}
+
+/// The endpoint.
+#[derive(Debug)]
+pub struct Link<const N: usize> {
+    socket: UdpSocket,
+    config: LinkConfig,
+    peer_kind: Kind,
+    rx: [u8; MAX_DATAGRAM],
+    tx: [u8; MAX_DATAGRAM],
+    next_seq: u64,
+    sent: u64,
+    send_errors: u64,
+    peer_session: Option<u64>,
+    /// Sessions the peer has replaced (a small ring): their datagrams are dropped.
+    old_sessions: [u64; 4],
+    old_len: usize,
+    tracker: SequenceTracker,
+    /// Counts of sessions before the current one.
+    past: StreamCounts,
+    rejections: Rejections,
+    remote: JointSample<N>,
+    remote_timestamp_ns: Option<u64>,
+}
+
+impl<const N: usize> Link<N> {
+    /// Wrap a bound socket (set non-blocking here). `initial_remote` is used until a sample arrives.
+    pub fn new(socket: UdpSocket, config: LinkConfig, initial_remote: JointSample<N>) -> std::io::Result<Self> {
+        socket.set_nonblocking(true)?;
+        let peer_kind = match config.own_kind {
+            Kind::MasterState => Kind::SlaveState,
+            Kind::SlaveState => Kind::MasterState,
+        };
+        Ok(Link {
+            socket,
+            config,
+            peer_kind,
+            rx: [0; MAX_DATAGRAM],
+            tx: [0; MAX_DATAGRAM],
+            next_seq: 0,
+            sent: 0,
+            send_errors: 0,
+            peer_session: None,
+            old_sessions: [0; 4],
+            old_len: 0,
+            tracker: SequenceTracker::new(),
+            past: StreamCounts::default(),
+            rejections: Rejections::default(),
+            remote: initial_remote,
+            remote_timestamp_ns: None,
+        })
+    }
+
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// The newest remote sample (the peer's initial state before any arrived).
+    pub fn remote(&self) -> &JointSample<N> {
+        &self.remote
+    }
+
+    /// Sender timestamp of the newest remote sample.
+    pub fn remote_timestamp_ns(&self) -> Option<u64> {
+        self.remote_timestamp_ns
+    }
+
+    /// Send this side's state. A failed send (peer unreachable, buffer full) is counted.
+    pub fn send(&mut self, sample: &JointSample<N>, timestamp_ns: u64) {
+        let Some(msg) = StateMessage::new(
+            self.config.own_kind,
+            self.config.session_id,
+            self.next_seq,
+            timestamp_ns,
+            sample.q.as_slice(),
+            sample.qd.as_slice(),
+        ) else {
+            self.send_errors += 1;
+            return;
+        };
+        self.next_seq += 1;
+        match encode(&msg, &mut self.tx) {
+            Ok(len) => match self.socket.send_to(&self.tx[..len], self.config.peer) {
+                Ok(_) => self.sent += 1,
+                Err(_) => self.send_errors += 1,
+            },
+            Err(_) => self.send_errors += 1,
+        }
+    }
+
+    /// Drain the socket (at most [`MAX_DATAGRAMS_PER_POLL`]), keeping the newest sample by sequence.
+    pub fn poll(&mut self) -> PollOutcome {
+        let mut out = PollOutcome::default();
+        for _ in 0..MAX_DATAGRAMS_PER_POLL {
+            let (len, from) = match self.socket.recv_from(&mut self.rx) {
+                Ok(r) => r,
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                // ICMP errors from earlier sends (ECONNREFUSED) and the like: nothing to read.
+                Err(_) => continue,
+            };
+            if let Err(reason) = self.accept(len, from, &mut out) {
+                self.rejections.count(reason);
+                out.rejected += 1;
+                out.last_reject = Some(reason);
+            }
+        }
+        out
+    }
+
+    fn accept(&mut self, len: usize, from: SocketAddr, out: &mut PollOutcome) -> Result<(), &'static str> {
+        if self.config.accept_from.is_some_and(|a| a != from) {
+            return Err("wrong_sender");
+        }
+        let msg = decode(&self.rx[..len]).map_err(|e| e.reason())?;
+        if msg.kind != self.peer_kind {
+            return Err("kind");
+        }
+        if msg.joints() != N {
+            return Err("joint_count");
+        }
+        match self.peer_session {
+            Some(s) if s == msg.session_id => {}
+            _ if self.old_sessions[..self.old_len].contains(&msg.session_id) => return Err("old_session"),
+            Some(s) => {
+                // The peer restarted: a new session replaces the old one.
+                let c = self.tracker.counts();
+                self.past.received += c.received;
+                self.past.lost += c.lost;
+                self.past.duplicate += c.duplicate;
+                self.past.reordered += c.reordered;
+                self.old_sessions[self.old_len % 4] = s;
+                self.old_len = (self.old_len + 1).min(4);
+                self.tracker = SequenceTracker::new();
+                self.peer_session = Some(msg.session_id);
+                out.new_session = Some(msg.session_id);
+            }
+            None => {
+                self.peer_session = Some(msg.session_id);
+                out.new_session = Some(msg.session_id);
+            }
+        }
+        if self.tracker.observe(msg.sequence) == Arrival::Fresh {
+            self.remote = JointSample {
+                q: Vector::<N>::from_fn(|i, _| msg.q()[i]),
+                qd: Vector::<N>::from_fn(|i, _| msg.qd()[i]),
+            };
+            self.remote_timestamp_ns = Some(msg.timestamp_ns);
+            out.fresh = true;
+        }
+        Ok(())
+    }
+
+    /// Packet counters for `summary.json`.
+    pub fn packet_summary(&self) -> serde_json::Value {
+        let c = self.tracker.counts();
+        serde_json::json!({
+            "sent": self.sent,
+            "send_errors": self.send_errors,
+            "received": c.received + self.past.received,
+            "lost": c.lost + self.past.lost,
+            "duplicate": c.duplicate + self.past.duplicate,
+            "reordered": c.reordered + self.past.reordered,
+            "rejected": self.rejections.total(),
+            "rejected_by_reason": self.rejections,
+            "peer_sessions_seen": self.old_len + usize::from(self.peer_session.is_some()),
+        })
+    }
+
+    pub fn success_rate_last_100(&self) -> f64 {
+        self.tracker.success_rate_last_100()
+    }
+
+    pub fn rejections(&self) -> &Rejections {
+        &self.rejections
+    }
+
+    pub fn counts(&self) -> StreamCounts {
+        self.tracker.counts()
+    }
+
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+}

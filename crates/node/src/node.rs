@@ -1,0 +1,423 @@
+//! The node runtime that `master` and `slave` both run: the scenario's side (plant and
+//! controller, the same [`Side::tick`] as `teleop sim`), its [`Link`], the fixed-rate loop on a
+//! dedicated thread, the sample writer and the log thread, and `summary.json` on exit.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use crossbeam_channel::{bounded, Receiver, Sender};
+use teleop_core::{JointSample, Phantom, PlanarArm, Robot, Side, Vector};
+use teleop_scenario::{ControllerKind, RobotSpec, Scenario};
+use teleop_sim::metrics::{Accumulator, TorqueStats};
+use teleop_sim::{side_for, SideName};
+use teleop_wire::Kind;
+
+use crate::link::{Link, LinkConfig};
+use crate::rt::{self, RtMode, RtStatus};
+use crate::timing::{Clock, FixedRate, Histogram, MonotonicClock, TickSlot};
+use crate::writer::{self, Row, RowSender};
+
+/// Which side this node is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Master,
+    Slave,
+}
+
+impl Role {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Master => "master",
+            Role::Slave => "slave",
+        }
+    }
+
+    fn side(self) -> SideName {
+        match self {
+            Role::Master => SideName::Master,
+            Role::Slave => SideName::Slave,
+        }
+    }
+
+    fn kind(self) -> Kind {
+        match self {
+            Role::Master => Kind::MasterState,
+            Role::Slave => Kind::SlaveState,
+        }
+    }
+
+    /// Column prefixes: own side, remote side.
+    fn prefixes(self) -> (&'static str, &'static str) {
+        match self {
+            Role::Master => ("m", "s"),
+            Role::Slave => ("s", "m"),
+        }
+    }
+}
+
+/// Everything a node run needs, checked by the front end.
+#[derive(Debug, Clone)]
+pub struct NodeOptions {
+    pub role: Role,
+    pub scenario: Scenario,
+    pub controller: ControllerKind,
+    pub bind: SocketAddr,
+    pub peer: SocketAddr,
+    /// Accept datagrams only from this address (default: any).
+    pub accept_from: Option<SocketAddr>,
+    pub out_dir: PathBuf,
+    pub rt: RtMode,
+    pub rt_priority: i32,
+    pub cpu: Option<usize>,
+    /// Spin for the last stretch before each deadline (us).
+    pub spin_us: u64,
+    /// Start the session clock at this wall-clock instant (all three processes can share t = 0).
+    pub start_at: Option<SystemTime>,
+}
+
+/// A node could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error("cannot bind UDP {addr}: {source}")]
+    Bind { addr: SocketAddr, source: std::io::Error },
+    #[error("cannot create output directory {path}: {source}")]
+    OutDir { path: PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Rt(#[from] rt::RtError),
+    #[error("I/O: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("the tick thread panicked")]
+    TickThread,
+}
+
+/// What the tick thread tells the log thread (Copy, through a bounded queue: the tick never
+/// formats a string).
+#[derive(Debug, Clone, Copy)]
+pub enum Event {
+    Overrun { tick: u64, skipped: u64, lateness_us: u64 },
+    Rejected { reason: &'static str, total: u64 },
+    PeerSession { id: u64 },
+    FirstSample { tick: u64 },
+    PlantFailure { tick: u64 },
+}
+
+/// One node's per-tick machinery, separated from the loop so that a test can drive it
+/// (and count its allocations).
+#[derive(Debug)]
+pub struct NodeTick<const N: usize, R> {
+    pub role: Role,
+    pub side: Side<N, R>,
+    pub link: Link<N>,
+    rows: RowSender,
+    events: Sender<Event>,
+    dropped_events: u64,
+    dt: f64,
+    half_tick: u64,
+    last_tau: Vector<N>,
+    pub lateness: Histogram,
+    pub overruns: u64,
+    pub ticks: u64,
+    errors: Accumulator,
+    torques: TorqueStats,
+    first_sample_logged: bool,
+    pub failed: bool,
+}
+
+impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
+    pub fn new(
+        opts: &NodeOptions,
+        robot: &R,
+        socket: UdpSocket,
+        session_id: u64,
+        rows: RowSender,
+        events: Sender<Event>,
+    ) -> std::io::Result<Self> {
+        let s = &opts.scenario;
+        let side = side_for::<N, R>(s, opts.role.side(), opts.controller, robot);
+        let other = if opts.role == Role::Master { &s.slave } else { &s.master };
+        let initial_remote = JointSample::of(&s.initial_state::<N>(other));
+        let link = Link::new(
+            socket,
+            LinkConfig { own_kind: opts.role.kind(), session_id, peer: opts.peer, accept_from: opts.accept_from },
+            initial_remote,
+        )?;
+        Ok(NodeTick {
+            role: opts.role,
+            side,
+            link,
+            rows,
+            events,
+            dropped_events: 0,
+            dt: s.period_s(),
+            half_tick: s.ticks() / 2,
+            last_tau: Vector::<N>::zeros(),
+            lateness: Histogram::new(),
+            overruns: 0,
+            ticks: 0,
+            errors: Accumulator::new(N),
+            torques: TorqueStats::new(N, s.tau_max_nm),
+            first_sample_logged: false,
+            failed: false,
+        })
+    }
+
+    /// The `samples.csv` header.
+    pub fn header(role: Role) -> Vec<String> {
+        let (me, other) = role.prefixes();
+        let mut h = vec!["t".to_string()];
+        for p in ["q", "dq", "tau", "taubar", "e"] {
+            h.extend((1..=N).map(|i| format!("{p}{me}{i}")));
+        }
+        h.extend([format!("w{me}1"), format!("w{me}2")]);
+        for p in ["q", "dq"] {
+            h.extend((1..=N).map(|i| format!("{p}{other}{i}")));
+        }
+        h.extend(["remote_timestamp_s", "lateness_us", "skipped", "fresh"].map(String::from));
+        if role == Role::Slave {
+            h.push("phi".into());
+        }
+        h
+    }
+
+    fn event(&mut self, e: Event) {
+        if self.events.try_send(e).is_err() {
+            self.dropped_events += 1;
+        }
+    }
+
+    /// One tick at `slot`: coast the plant over skipped ticks (the actuator holds its last
+    /// torque), poll the link, send this side's state, run the shared side tick, queue the row.
+    pub fn tick(&mut self, slot: TickSlot, now_ns: u64) {
+        if self.failed {
+            return;
+        }
+        let t = slot.index as f64 * self.dt;
+        if slot.skipped > 0 {
+            self.overruns += slot.skipped;
+            self.event(Event::Overrun { tick: slot.index, skipped: slot.skipped, lateness_us: slot.lateness_ns / 1000 });
+            for j in 0..slot.skipped {
+                let tj = (slot.index - slot.skipped + j) as f64 * self.dt;
+                if self.side.plant.step(tj, &self.last_tau, self.dt).is_err() {
+                    self.fail(slot.index);
+                    return;
+                }
+            }
+        }
+        let poll = self.link.poll();
+        if let Some(id) = poll.new_session {
+            self.event(Event::PeerSession { id });
+        }
+        if let Some(reason) = poll.last_reject {
+            let total = self.link.rejections().total();
+            self.event(Event::Rejected { reason, total });
+        }
+        if poll.fresh && !self.first_sample_logged {
+            self.first_sample_logged = true;
+            self.event(Event::FirstSample { tick: slot.index });
+        }
+        self.link.send(&self.side.sample(), now_ns);
+        let remote = *self.link.remote();
+        let record = match self.side.tick(t, &remote) {
+            Ok(r) => r,
+            Err(_) => {
+                self.fail(slot.index);
+                return;
+            }
+        };
+        self.last_tau = record.command.tau;
+        self.lateness.record(slot.lateness_ns);
+        self.ticks += 1;
+        if slot.index >= self.half_tick {
+            self.errors.add(record.error.iter().copied());
+        }
+        self.torques.add(record.command.tau.iter().copied());
+        let mut row = Row::default();
+        row.push(t);
+        row.extend(record.state.q.iter().copied());
+        row.extend(record.state.qd.iter().copied());
+        row.extend(record.command.tau.iter().copied());
+        row.extend(record.command.taubar.iter().copied());
+        row.extend(record.error.iter().copied());
+        row.extend([record.diagnostics.w1, record.diagnostics.w2]);
+        row.extend(remote.q.iter().copied());
+        row.extend(remote.qd.iter().copied());
+        row.push(self.link.remote_timestamp_ns().map_or(f64::NAN, |ns| ns as f64 * 1e-9));
+        row.push(slot.lateness_ns as f64 / 1000.0);
+        row.push(slot.skipped as f64);
+        row.push(if poll.fresh { 1.0 } else { 0.0 });
+        if self.role == Role::Slave {
+            row.push(record.state.phi);
+        }
+        self.rows.send(row);
+    }
+
+    fn fail(&mut self, tick: u64) {
+        self.failed = true;
+        self.event(Event::PlantFailure { tick });
+    }
+
+    /// The summary's tracking and timing part.
+    pub fn summary(&self) -> serde_json::Value {
+        let side = self.role.as_str();
+        serde_json::json!({
+            "ticks": self.ticks,
+            "tick_lateness_us": self.lateness.summary(),
+            "overruns": self.overruns,
+            "packets": self.link.packet_summary(),
+            "success_rate_last_100": self.link.success_rate_last_100(),
+            format!("rms_error_{side}_rad"): self.errors.rms(),
+            format!("max_error_{side}_rad"): self.errors.max(),
+            "max_abs_torque_nm": self.torques.max_abs(),
+            "saturated_fraction": self.torques.saturated_fraction(),
+            "dropped_rows": self.rows.dropped(),
+            "dropped_log_events": self.dropped_events,
+            "plant_failed": self.failed,
+        })
+    }
+}
+
+/// A random session id (from the OS; time and pid as a fallback).
+pub fn random_session_id() -> u64 {
+    use std::io::Read;
+    let mut b = [0u8; 8];
+    if std::fs::File::open("/dev/urandom").and_then(|mut f| f.read_exact(&mut b)).is_ok() {
+        return u64::from_le_bytes(b);
+    }
+    let t = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    t ^ ((std::process::id() as u64) << 32) ^ 0x9e37_79b9_7f4a_7c15
+}
+
+/// Run a node until its duration ends or `stop` is set (SIGINT, SIGTERM). Writes
+/// `samples.csv` while running and `summary.json` at the end; returns the summary.
+pub fn run(opts: NodeOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Value, NodeError> {
+    match &opts.scenario.robot {
+        RobotSpec::Phantom(r) => run_with::<3, Phantom>(opts.clone(), *r, stop),
+        RobotSpec::Planar(r) => run_with::<2, PlanarArm>(opts.clone(), *r, stop),
+    }
+}
+
+fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Debug>(
+    opts: NodeOptions,
+    robot: R,
+    stop: Arc<AtomicBool>,
+) -> Result<serde_json::Value, NodeError> {
+    std::fs::create_dir_all(&opts.out_dir).map_err(|source| NodeError::OutDir { path: opts.out_dir.clone(), source })?;
+    let socket = UdpSocket::bind(opts.bind).map_err(|source| NodeError::Bind { addr: opts.bind, source })?;
+    let local = socket.local_addr()?;
+    let session_id = random_session_id();
+    let header = NodeTick::<N, R>::header(opts.role);
+    let (rows, writer) = writer::spawn(&opts.out_dir.join("samples.csv"), header, 4096)?;
+    let (events_tx, events_rx) = bounded::<Event>(1024);
+    let role = opts.role;
+    let logger = std::thread::Builder::new().name("log".into()).spawn(move || log_events(role, events_rx))?;
+    tracing::info!(role = role.as_str(), %local, peer = %opts.peer, session = format_args!("{session_id:016x}"), "node starting");
+
+    let node = NodeTick::<N, R>::new(&opts, &robot, socket, session_id, rows, events_tx)?;
+    let ticks = opts.scenario.ticks();
+    let period_ns = opts.scenario.period_us * 1000;
+    let spin_ns = opts.spin_us * 1000;
+    let (rt_mode, prio, cpu, start_at) = (opts.rt, opts.rt_priority, opts.cpu, opts.start_at);
+    let started = Instant::now();
+    let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
+        move || -> Result<(NodeTick<N, R>, RtStatus, bool), rt::RtError> {
+            let status = rt::apply(rt_mode, prio, cpu)?;
+            let mut node = node;
+            let origin = wait_for_start(start_at);
+            let clock = MonotonicClock::starting_at(origin);
+            let mut rate = FixedRate::new(period_ns, spin_ns);
+            while !stop.load(Ordering::Relaxed) && !node.failed {
+                let slot = rate.wait(&clock);
+                if slot.index >= ticks {
+                    break;
+                }
+                node.tick(slot, clock.now_ns());
+            }
+            rt::back_to_normal();
+            Ok((node, status, stop.load(Ordering::Relaxed)))
+        },
+    )?;
+    let (node, status, stopped_by_signal) = match tick_thread.join() {
+        Ok(Ok(r)) => r,
+        Ok(Err(e)) => return Err(NodeError::Rt(e)),
+        Err(_) => return Err(NodeError::TickThread),
+    };
+    for w in &status.warnings {
+        tracing::warn!(role = role.as_str(), "real-time setting not applied: {w}");
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let mut summary = node.summary();
+    let NodeTick { rows, events, .. } = node;
+    drop(rows);
+    drop(events);
+    let rows_written = writer.join().map_err(|_| NodeError::TickThread)??;
+    let _ = logger.join();
+    if let serde_json::Value::Object(m) = &mut summary {
+        m.insert("role".into(), role.as_str().into());
+        m.insert("scenario".into(), opts.scenario.name.clone().into());
+        m.insert("controller".into(), opts.controller.as_str().into());
+        m.insert("rate_hz".into(), opts.scenario.rate_hz.into());
+        m.insert("duration_s".into(), opts.scenario.duration_s.into());
+        m.insert("tau_max_nm".into(), opts.scenario.tau_max_nm.into());
+        m.insert("rows_written".into(), rows_written.into());
+        m.insert("wall_time_s".into(), wall.into());
+        m.insert("session_id".into(), format!("{session_id:016x}").into());
+        m.insert("bind".into(), local.to_string().into());
+        m.insert("peer".into(), opts.peer.to_string().into());
+        m.insert("rt".into(), serde_json::to_value(&status).unwrap_or_default());
+        m.insert("spin_us".into(), opts.spin_us.into());
+        m.insert("stopped_by_signal".into(), stopped_by_signal.into());
+        m.insert("config".into(), serde_json::to_value(&opts.scenario.raw).unwrap_or_default());
+    }
+    teleop_sim::output::write_json(&opts.out_dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// Block until the wall-clock `start_at` (if any) and return the monotonic instant of t = 0.
+fn wait_for_start(start_at: Option<SystemTime>) -> Instant {
+    let Some(at) = start_at else { return Instant::now() };
+    let clock = MonotonicClock::starting_now();
+    if let Ok(wait) = at.duration_since(SystemTime::now()) {
+        let ns = wait.as_nanos() as u64;
+        if ns > 200_000 {
+            clock.sleep_ns(ns - 200_000);
+        }
+        while SystemTime::now() < at {
+            std::hint::spin_loop();
+        }
+    }
+    Instant::now()
+}
+
+/// The log thread: turns tick events into tracing records, at most one line per reason per second.
+fn log_events(role: Role, rx: Receiver<Event>) {
+    let role = role.as_str();
+    let mut last_reject_log: Option<Instant> = None;
+    let mut last_overrun_log: Option<Instant> = None;
+    let mut suppressed_overruns = 0u64;
+    let due = |last: &Option<Instant>| last.is_none_or(|t| t.elapsed().as_secs_f64() >= 1.0);
+    for e in rx.iter() {
+        match e {
+            Event::Overrun { tick, skipped, lateness_us } => {
+                if due(&last_overrun_log) {
+                    tracing::warn!(role, tick, skipped, lateness_us, suppressed = suppressed_overruns, "tick overrun: deadlines skipped");
+                    last_overrun_log = Some(Instant::now());
+                    suppressed_overruns = 0;
+                } else {
+                    suppressed_overruns += 1;
+                }
+            }
+            Event::Rejected { reason, total } => {
+                if due(&last_reject_log) {
+                    tracing::warn!(role, reason, total, "datagram rejected");
+                    last_reject_log = Some(Instant::now());
+                }
+            }
+            Event::PeerSession { id } => tracing::info!(role, session = format_args!("{id:016x}"), "peer session"),
+            Event::FirstSample { tick } => tracing::info!(role, tick, "first remote sample"),
+            Event::PlantFailure { tick } => tracing::error!(role, tick, "plant failed numerically; stopping"),
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! Real-time settings for the tick thread: `SCHED_FIFO`, `mlockall` and CPU affinity. `try`
+//! (the default) warns and goes on where not permitted; `enforce` fails with a clear message;
+//! `off` does nothing.
+
+use serde::Serialize;
+
+/// How hard to insist on real-time settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RtMode {
+    Enforce,
+    Try,
+    Off,
+}
+
+impl RtMode {
+    pub fn parse(s: &str) -> Option<RtMode> {
+        match s {
+            "enforce" => Some(RtMode::Enforce),
+            "try" => Some(RtMode::Try),
+            "off" => Some(RtMode::Off),
+            _ => None,
+        }
+    }
+}
+
+/// What was applied, for `summary.json`.
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct RtStatus {
+    pub sched_fifo: bool,
+    pub priority: i32,
+    pub mlockall: bool,
+    pub cpu: Option<usize>,
+    /// One line per setting that could not be applied.
+    pub warnings: Vec<String>,
+}
+
+/// A real-time setting was required (`--rt enforce`) and could not be applied.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("--rt enforce: {0} (run as root or grant CAP_SYS_NICE and CAP_IPC_LOCK, or use --rt try)")]
+pub struct RtError(pub String);
+
+/// Apply the settings to the calling thread (and `mlockall` to the process).
+pub fn apply(mode: RtMode, priority: i32, cpu: Option<usize>) -> Result<RtStatus, RtError> {
+    let mut status = RtStatus { priority, cpu: None, ..RtStatus::default() };
+    if mode == RtMode::Off {
+        return Ok(status);
+    }
+    let mut fail = |what: String| -> Result<(), RtError> {
+        if mode == RtMode::Enforce {
+            Err(RtError(what))
+        } else {
+            status.warnings.push(what);
+            Ok(())
+        }
+    };
+    // SAFETY: plain libc calls on the calling thread with valid, initialized arguments.
+    unsafe {
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
+            status.mlockall = true;
+        } else {
+            fail(format!("mlockall failed: {}", std::io::Error::last_os_error()))?;
+        }
+        let param = libc::sched_param { sched_priority: priority };
+        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 {
+            status.sched_fifo = true;
+        } else {
+            fail(format!("SCHED_FIFO priority {priority} refused: {}", std::io::Error::last_os_error()))?;
+        }
+        if let Some(c) = cpu {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(c, &mut set);
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0 {
+                status.cpu = Some(c);
+            } else {
+                fail(format!("CPU affinity to core {c} refused: {}", std::io::Error::last_os_error()))?;
+            }
+        }
+    }
+    Ok(status)
+}
+
+/// Undo `SCHED_FIFO` on the calling thread (used after the loop, before writing files).
+pub fn back_to_normal() {
+    // SAFETY: as above.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+    }
+}

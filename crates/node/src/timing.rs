@@ -1,0 +1,249 @@
+//! Time for the real-time loop: a clock trait with a monotonic implementation and a mock, the
+//! fixed-rate schedule with absolute deadlines (`deadline += period`, never `now + period`), and
+//! a lateness histogram that records without allocating.
+
+use std::time::{Duration, Instant};
+
+/// A monotonic clock in nanoseconds since an origin.
+pub trait Clock {
+    fn now_ns(&self) -> u64;
+    /// Sleep for about `ns` (may wake late; the loop spins the last stretch).
+    fn sleep_ns(&self, ns: u64);
+}
+
+/// `Instant`-based clock (CLOCK_MONOTONIC on Linux).
+#[derive(Debug, Clone, Copy)]
+pub struct MonotonicClock {
+    origin: Instant,
+}
+
+impl MonotonicClock {
+    pub fn starting_now() -> Self {
+        MonotonicClock { origin: Instant::now() }
+    }
+
+    pub fn starting_at(origin: Instant) -> Self {
+        MonotonicClock { origin }
+    }
+
+    pub fn origin(&self) -> Instant {
+        self.origin
+    }
+}
+
+impl Clock for MonotonicClock {
+    #[inline]
+    fn now_ns(&self) -> u64 {
+        let now = Instant::now();
+        now.checked_duration_since(self.origin).map_or(0, |d| d.as_nanos() as u64)
+    }
+
+    fn sleep_ns(&self, ns: u64) {
+        std::thread::sleep(Duration::from_nanos(ns));
+    }
+}
+
+/// What the schedule says about one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickSlot {
+    /// Index of the tick (`deadline = start + index * period`).
+    pub index: u64,
+    pub deadline_ns: u64,
+    /// `now - deadline` when the tick started (ns).
+    pub lateness_ns: u64,
+    /// Deadlines missed since the previous tick (skipped, not executed).
+    pub skipped: u64,
+}
+
+/// A fixed-rate schedule: sleep until `deadline - spin`, then spin to the deadline. A tick that
+/// starts after the *next* deadline has passed skips the missed deadlines (counted) instead of
+/// running a burst of catch-up ticks.
+#[derive(Debug, Clone)]
+pub struct FixedRate {
+    period_ns: u64,
+    spin_ns: u64,
+    next_index: u64,
+}
+
+impl FixedRate {
+    pub fn new(period_ns: u64, spin_ns: u64) -> Self {
+        FixedRate { period_ns, spin_ns, next_index: 0 }
+    }
+
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// Wait for the next deadline and return its slot.
+    pub fn wait<C: Clock>(&mut self, clock: &C) -> TickSlot {
+        let mut deadline = self.next_index * self.period_ns;
+        let mut now = clock.now_ns();
+        let mut skipped = 0;
+        if now >= deadline + self.period_ns {
+            // Overrun: the next deadline is gone too. Skip to the newest deadline not in the future.
+            skipped = (now - deadline) / self.period_ns;
+            self.next_index += skipped;
+            deadline = self.next_index * self.period_ns;
+        }
+        if now + self.spin_ns < deadline {
+            clock.sleep_ns(deadline - self.spin_ns - now);
+            now = clock.now_ns();
+        }
+        while now < deadline {
+            std::hint::spin_loop();
+            now = clock.now_ns();
+        }
+        let slot = TickSlot { index: self.next_index, deadline_ns: deadline, lateness_ns: now - deadline, skipped };
+        self.next_index += 1;
+        slot
+    }
+}
+
+/// A lateness histogram with 1 us buckets up to 100 ms and an overflow bucket; exact max.
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    buckets: Vec<u32>,
+    count: u64,
+    max_ns: u64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+const BUCKETS: usize = 100_000;
+
+impl Histogram {
+    /// Allocates its buckets once, here.
+    pub fn new() -> Self {
+        Histogram { buckets: vec![0; BUCKETS + 1], count: 0, max_ns: 0 }
+    }
+
+    #[inline]
+    pub fn record(&mut self, ns: u64) {
+        let b = ((ns / 1000) as usize).min(BUCKETS);
+        self.buckets[b] = self.buckets[b].saturating_add(1);
+        self.count += 1;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    pub fn max_us(&self) -> f64 {
+        self.max_ns as f64 / 1000.0
+    }
+
+    /// The `p`-quantile (0..=1) in us, at bucket resolution (the bucket's upper edge), capped
+    /// by the exact max.
+    pub fn quantile_us(&self, p: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((p * self.count as f64).ceil() as u64).clamp(1, self.count);
+        let mut seen = 0u64;
+        for (i, &c) in self.buckets.iter().enumerate() {
+            seen += c as u64;
+            if seen >= rank {
+                return ((i + 1) as f64).min(self.max_us());
+            }
+        }
+        self.max_us()
+    }
+
+    /// `{"p50", "p99", "p999", "max"}` in us.
+    pub fn summary(&self) -> serde_json::Value {
+        serde_json::json!({
+            "p50": self.quantile_us(0.5),
+            "p99": self.quantile_us(0.99),
+            "p999": self.quantile_us(0.999),
+            "max": self.max_us(),
+            "count": self.count,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    /// A mock clock: `sleep_ns` advances time; every read advances it by `read_cost` ns.
+    struct MockClock {
+        now: Cell<u64>,
+        read_cost: u64,
+    }
+
+    impl Clock for MockClock {
+        fn now_ns(&self) -> u64 {
+            let t = self.now.get();
+            self.now.set(t + self.read_cost);
+            t
+        }
+        fn sleep_ns(&self, ns: u64) {
+            self.now.set(self.now.get() + ns);
+        }
+    }
+
+    #[test]
+    fn deadlines_are_absolute_and_do_not_drift() {
+        let clock = MockClock { now: Cell::new(0), read_cost: 7 };
+        let mut rate = FixedRate::new(2_000_000, 100_000);
+        for k in 0..1000u64 {
+            let slot = rate.wait(&clock);
+            assert_eq!(slot.index, k);
+            assert_eq!(slot.deadline_ns, k * 2_000_000);
+            assert!(slot.lateness_ns < 100, "lateness {}", slot.lateness_ns);
+            assert_eq!(slot.skipped, 0);
+            // 300 us of work per tick.
+            clock.now.set(clock.now.get() + 300_000);
+        }
+    }
+
+    #[test]
+    fn an_overrun_skips_missed_deadlines_without_a_burst() {
+        let clock = MockClock { now: Cell::new(0), read_cost: 1 };
+        let mut rate = FixedRate::new(2_000_000, 50_000);
+        assert_eq!(rate.wait(&clock).index, 0);
+        // A 10.5 ms stall.
+        clock.now.set(10_500_000);
+        let slot = rate.wait(&clock);
+        assert_eq!(slot.skipped, 4, "{slot:?}");
+        assert_eq!(slot.index, 5);
+        assert_eq!(slot.deadline_ns, 10_000_000);
+        assert!(slot.lateness_ns >= 500_000);
+        // The next tick is on schedule again, not immediately.
+        let next = rate.wait(&clock);
+        assert_eq!(next.index, 6);
+        assert_eq!(next.skipped, 0);
+        assert_eq!(next.deadline_ns, 12_000_000);
+    }
+
+    #[test]
+    fn a_late_tick_within_one_period_is_not_an_overrun() {
+        let clock = MockClock { now: Cell::new(0), read_cost: 1 };
+        let mut rate = FixedRate::new(2_000_000, 50_000);
+        rate.wait(&clock);
+        clock.now.set(3_000_000);
+        let slot = rate.wait(&clock);
+        assert_eq!((slot.index, slot.skipped), (1, 0));
+        assert_eq!(slot.lateness_ns, 1_000_000);
+    }
+
+    #[test]
+    fn histogram_quantiles() {
+        let mut h = Histogram::new();
+        for us in 1..=1000u64 {
+            h.record(us * 1000 - 500);
+        }
+        assert_eq!(h.count(), 1000);
+        assert_eq!(h.quantile_us(0.5), 500.0);
+        assert_eq!(h.quantile_us(0.99), 990.0);
+        assert!((h.max_us() - 999.5).abs() < 1e-9);
+        h.record(5_000_000_000);
+        assert_eq!(h.max_us(), 5_000_000.0);
+    }
+}
