@@ -74,16 +74,8 @@ fn sim_twice_gives_identical_samples() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     for dir in [&a, &b] {
-        teleop([
-            "sim",
-            &path_str(&config("comparison")),
-            "--duration",
-            "2",
-            "--no-plots",
-            "--out",
-            arg(dir),
-        ])
-        .expect_code(0);
+        teleop(["sim", &path_str(&config("comparison")), "--duration", "2", "--no-plots", "--out", &path_str(dir)])
+            .expect_code(0);
     }
     let (x, y) = (std::fs::read(a.join("samples.csv")).unwrap(), std::fs::read(b.join("samples.csv")).unwrap());
     assert!(!x.is_empty());
@@ -146,15 +138,7 @@ fn sim_refuses_unproven_gains_unless_allowed() {
     let tmp = tempfile::tempdir().unwrap();
     let path = p2_too_small(tmp.path());
     let out = tmp.path().join("refused");
-    let r = teleop([
-        "sim",
-        &path_str(&path),
-        "--duration",
-        "2",
-        "--no-plots",
-        "--out",
-        &path_str(&out),
-    ]);
+    let r = teleop(["sim", &path_str(&path), "--duration", "2", "--no-plots", "--out", &path_str(&out)]);
     r.expect_code(3);
     assert!(r.stderr.contains("P2 >= Ttilde"), "stderr:\n{}", r.stderr);
     assert!(!out.join("samples.csv").exists(), "a refused run wrote samples");
@@ -176,10 +160,15 @@ fn sim_refuses_unproven_gains_unless_allowed() {
     assert_eq!(summary["gain_check"]["proven"], false);
 }
 
+/// `configs/comparison.toml` with an unknown field `master.impedance.foo`.
+fn unknown_field_config(dir: &std::path::Path) -> std::path::PathBuf {
+    comparison_with(dir, "bad.toml", "impedance = { mass_kg = 0.2,", "impedance = { foo = 1.0, mass_kg = 0.2,")
+}
+
 #[test]
 fn bad_config_exits_2_with_one_message() {
     let tmp = tempfile::tempdir().unwrap();
-    let path = comparison_with(tmp.path(), "bad.toml", "impedance = { mass_kg = 0.2,", "impedance = { foo = 1.0, mass_kg = 0.2,");
+    let path = unknown_field_config(tmp.path());
     let out = tmp.path().join("out");
     let r = teleop(["sim", &path_str(&path), "--duration", "2", "--out", &path_str(&out)]);
     r.expect_code(2);
@@ -187,23 +176,31 @@ fn bad_config_exits_2_with_one_message() {
     assert_eq!(lines.len(), 1, "one message on stderr:\n{}", r.stderr);
     let msg = lines[0];
     assert!(msg.contains(&path.display().to_string()), "names the file: {msg}");
-    assert!(msg.contains("field `master.impedance.foo`"), "names the field: {msg}");
+    assert!(msg.contains("foo") && msg.contains("unknown field"), "names the problem: {msg}");
     assert!(!out.exists(), "no output for a bad file");
+    assert!(r.stdout.trim().is_empty(), "nothing on stdout: {}", r.stdout);
+}
+
+#[test]
+fn bad_config_message_names_the_dotted_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = unknown_field_config(tmp.path());
+    let r = teleop(["check-gains", &path_str(&path)]);
+    r.expect_code(2);
+    // ConfigError's Display: `{file}: field `{field}`: {reason}`.
+    let want = format!("{}: field `master.impedance.foo`: ", path.display());
+    assert!(r.stderr.contains(&want), "stderr should contain {want:?}:\n{}", r.stderr);
 }
 
 #[test]
 fn bad_duration_flag_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
-    let r = teleop([
-        "sim",
-        &path_str(&config("comparison")),
-        "--duration",
-        "-1",
-        "--out",
-        &path_str(&tmp.path().join("out")),
-    ]);
-    r.expect_code(2);
-    assert!(r.stderr.contains("duration_s"), "stderr:\n{}", r.stderr);
+    for bad in ["--duration=-1", "--duration=nan", "--duration=0"] {
+        let r = teleop(["sim", &path_str(&config("comparison")), bad, "--out", &path_str(&tmp.path().join("out"))]);
+        r.expect_code(2);
+        assert!(r.stderr.contains("duration_s"), "{bad}: stderr:\n{}", r.stderr);
+        assert!(!tmp.path().join("out").exists(), "{bad}: wrote output");
+    }
 }
 
 #[test]
@@ -247,16 +244,8 @@ fn compare_writes_table_json_and_plot() {
 fn plot_on_sim_output_and_on_empty_dir() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    teleop([
-        "sim",
-        &path_str(&config("comparison")),
-        "--duration",
-        "2",
-        "--no-plots",
-        "--out",
-        &path_str(&out),
-    ])
-    .expect_code(0);
+    teleop(["sim", &path_str(&config("comparison")), "--duration", "2", "--no-plots", "--out", &path_str(&out)])
+        .expect_code(0);
     assert!(!out.join("positions.png").exists());
     let r = teleop(["plot", &path_str(&out)]);
     r.expect_code(0);

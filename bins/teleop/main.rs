@@ -53,6 +53,8 @@ enum Command {
     },
     /// Draw PNG figures (positions, torques) for a run directory.
     Plot { dir: PathBuf },
+    /// Print one table for a networked run directory (master/, slave/, proxy/, and sim/ if present).
+    Report { dir: PathBuf },
     /// Run both controllers on a scenario and print a side-by-side table.
     Compare {
         scenario: PathBuf,
@@ -143,6 +145,10 @@ fn run(cmd: Command) -> Result<(), Failure> {
             for f in files {
                 println!("wrote {}", f.display());
             }
+            Ok(())
+        }
+        Command::Report { dir } => {
+            print!("{}", report(&dir)?);
             Ok(())
         }
         Command::Compare { scenario, duration, out, allow_unproven_gains, no_plots } => {
@@ -277,4 +283,91 @@ fn compare_table(paper: &SimRun, base: &SimRun) -> String {
     row(&mut t, "saturated share slave".into(), p.saturated_fraction.slave, b.saturated_fraction.slave);
     row(&mut t, "wall time (s)".into(), p.wall_time_s, b.wall_time_s);
     t
+}
+
+fn read_json(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// The summary table of a networked run (`scripts/run-local.sh`).
+fn report(dir: &Path) -> Result<String, Failure> {
+    use std::fmt::Write as _;
+    let master = read_json(&dir.join("master/summary.json"));
+    let slave = read_json(&dir.join("slave/summary.json"));
+    let proxy = read_json(&dir.join("proxy/summary.json"));
+    let sim = read_json(&dir.join("sim/summary.json"));
+    if master.is_none() && slave.is_none() {
+        return Err(config_error(anyhow::anyhow!("{}: no master/summary.json or slave/summary.json", dir.display())));
+    }
+    let mut t = String::new();
+    let null = serde_json::Value::Null;
+    let node = |v: &Option<serde_json::Value>, path: &[&str]| -> String {
+        let mut x = v.as_ref().unwrap_or(&null);
+        for p in path {
+            x = &x[*p];
+        }
+        match x {
+            serde_json::Value::Null => "-".into(),
+            serde_json::Value::Array(a) => {
+                a.iter().map(|y| y.as_f64().map_or("-".into(), |f| format!("{f:.4}"))).collect::<Vec<_>>().join(" ")
+            }
+            serde_json::Value::Number(n) => {
+                let f = n.as_f64().unwrap_or(0.0);
+                if f.fract() == 0.0 {
+                    format!("{f:.0}")
+                } else {
+                    format!("{f:.4}")
+                }
+            }
+            other => other.to_string(),
+        }
+    };
+    let _ = writeln!(t, "run {}", dir.display());
+    let _ = writeln!(t, "{:<34} {:>26} {:>26}", "", "master", "slave");
+    let rows: [(&str, &[&str], &[&str]); 13] = [
+        ("ticks", &["ticks"], &["ticks"]),
+        ("overruns (deadlines skipped)", &["overruns"], &["overruns"]),
+        ("tick lateness p50 (us)", &["tick_lateness_us", "p50"], &["tick_lateness_us", "p50"]),
+        ("tick lateness p99 (us)", &["tick_lateness_us", "p99"], &["tick_lateness_us", "p99"]),
+        ("tick lateness p99.9 (us)", &["tick_lateness_us", "p999"], &["tick_lateness_us", "p999"]),
+        ("tick lateness max (us)", &["tick_lateness_us", "max"], &["tick_lateness_us", "max"]),
+        ("packets sent", &["packets", "sent"], &["packets", "sent"]),
+        ("packets received", &["packets", "received"], &["packets", "received"]),
+        ("packets lost / duplicate", &["packets", "lost"], &["packets", "lost"]),
+        ("packets rejected", &["packets", "rejected"], &["packets", "rejected"]),
+        ("success rate, last 100", &["success_rate_last_100"], &["success_rate_last_100"]),
+        ("RMS tracking error (rad)", &["rms_error_master_rad"], &["rms_error_slave_rad"]),
+        ("max |tau| (Nm)", &["max_abs_torque_nm"], &["max_abs_torque_nm"]),
+    ];
+    for (name, pm, ps) in rows {
+        let _ = writeln!(t, "{name:<34} {:>26} {:>26}", node(&master, pm), node(&slave, ps));
+    }
+    if sim.is_some() {
+        let _ = writeln!(
+            t,
+            "{:<34} {:>26} {:>26}",
+            "in-process sim RMS error (rad)",
+            node(&sim, &["rms_error_master_rad"]),
+            node(&sim, &["rms_error_slave_rad"])
+        );
+    }
+    if proxy.is_some() {
+        let _ = writeln!(t, "{:<34} {:>26} {:>26}", "delay proxy", "master->slave", "slave->master");
+        let prows: [(&str, &[&str]); 6] = [
+            ("forwarded", &["forwarded"]),
+            ("dropped by impairment", &["dropped_by_impairment"]),
+            ("release error p50 (us)", &["release_error_us", "p50"]),
+            ("release error p99 (us)", &["release_error_us", "p99"]),
+            ("|applied - T(t)| p99 (us)", &["applied_minus_profile_us", "p99"]),
+            ("|applied - T(t)| max (us)", &["applied_minus_profile_us", "max"]),
+        ];
+        for (name, p) in prows {
+            let m: Vec<&str> = std::iter::once("master_to_slave").chain(p.iter().copied()).collect();
+            let s: Vec<&str> = std::iter::once("slave_to_master").chain(p.iter().copied()).collect();
+            let _ = writeln!(t, "{name:<34} {:>26} {:>26}", node(&proxy, &m), node(&proxy, &s));
+        }
+    } else {
+        let _ = writeln!(t, "delay proxy: no summary (not used, or it died)");
+    }
+    Ok(t)
 }

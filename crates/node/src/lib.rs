@@ -5,6 +5,7 @@
 //! rows and log events leave the tick through bounded queues. The tick allocates nothing and
 //! blocks on nothing (proved by the counting-allocator test in `tests/`).
 
+pub mod cli;
 pub mod link;
 pub mod node;
 pub mod receiver;

@@ -197,7 +197,11 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         let t = slot.index as f64 * self.dt;
         if slot.skipped > 0 {
             self.overruns += slot.skipped;
-            self.event(Event::Overrun { tick: slot.index, skipped: slot.skipped, lateness_us: slot.lateness_ns / 1000 });
+            self.event(Event::Overrun {
+                tick: slot.index,
+                skipped: slot.skipped,
+                lateness_us: slot.lateness_ns / 1000,
+            });
             for j in 0..slot.skipped {
                 let tj = (slot.index - slot.skipped + j) as f64 * self.dt;
                 if self.side.plant.step(tj, &self.last_tau, self.dt).is_err() {
@@ -304,7 +308,8 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     robot: R,
     stop: Arc<AtomicBool>,
 ) -> Result<serde_json::Value, NodeError> {
-    std::fs::create_dir_all(&opts.out_dir).map_err(|source| NodeError::OutDir { path: opts.out_dir.clone(), source })?;
+    std::fs::create_dir_all(&opts.out_dir)
+        .map_err(|source| NodeError::OutDir { path: opts.out_dir.clone(), source })?;
     let socket = UdpSocket::bind(opts.bind).map_err(|source| NodeError::Bind { addr: opts.bind, source })?;
     let local = socket.local_addr()?;
     let session_id = random_session_id();
@@ -402,7 +407,14 @@ fn log_events(role: Role, rx: Receiver<Event>) {
         match e {
             Event::Overrun { tick, skipped, lateness_us } => {
                 if due(&last_overrun_log) {
-                    tracing::warn!(role, tick, skipped, lateness_us, suppressed = suppressed_overruns, "tick overrun: deadlines skipped");
+                    tracing::warn!(
+                        role,
+                        tick,
+                        skipped,
+                        lateness_us,
+                        suppressed = suppressed_overruns,
+                        "tick overrun: deadlines skipped"
+                    );
                     last_overrun_log = Some(Instant::now());
                     suppressed_overruns = 0;
                 } else {

@@ -76,7 +76,8 @@ pub fn spawn(
 ) -> std::io::Result<(RowSender, JoinHandle<std::io::Result<u64>>)> {
     let file = File::create(path)?;
     let (tx, rx) = bounded::<Row>(capacity);
-    let handle = std::thread::Builder::new().name("sample-writer".into()).spawn(move || write_rows(file, header, rx))?;
+    let handle =
+        std::thread::Builder::new().name("sample-writer".into()).spawn(move || write_rows(file, header, rx))?;
     Ok((RowSender { tx, dropped: 0 }, handle))
 }
 

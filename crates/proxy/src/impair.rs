@@ -20,7 +20,10 @@ pub struct Impairments {
 pub enum Verdict {
     Drop,
     /// Forward `copies` (1 or 2) after an extra delay (ns).
-    Forward { copies: u8, extra_ns: u64 },
+    Forward {
+        copies: u8,
+        extra_ns: u64,
+    },
 }
 
 /// The rule's state: a splitmix64 generator and a datagram counter.
@@ -88,7 +91,10 @@ mod tests {
         let dups = a.iter().filter(|v| matches!(v, Verdict::Forward { copies: 2, .. })).count() as f64 / 1e5;
         assert!((drops - 0.1).abs() < 0.005, "loss {drops}");
         assert!((dups - 0.9 * 0.05).abs() < 0.004, "dup {dups}");
-        let max_jitter = a.iter().filter_map(|v| if let Verdict::Forward { extra_ns, .. } = v { Some(*extra_ns) } else { None }).max();
+        let max_jitter = a
+            .iter()
+            .filter_map(|v| if let Verdict::Forward { extra_ns, .. } = v { Some(*extra_ns) } else { None })
+            .max();
         assert!(max_jitter.is_some_and(|m| m <= 100_000 && m > 99_000));
     }
 

@@ -7,6 +7,7 @@
 //! precisely (sleep, then spin for the last stretch), never with tokio's 1 ms timers. Datagrams
 //! are forwarded unchanged: the proxy needs no key and judges nothing.
 
+pub mod cli;
 pub mod impair;
 
 use std::cmp::Reverse;
@@ -153,8 +154,18 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
 
     let mut receivers = Vec::new();
     for (dir, sock, profile, imp) in [
-        (Direction::MasterToSlave, sock_m.try_clone()?, opts.delay_master_to_slave.clone(), opts.impair_master_to_slave),
-        (Direction::SlaveToMaster, sock_s.try_clone()?, opts.delay_slave_to_master.clone(), opts.impair_slave_to_master),
+        (
+            Direction::MasterToSlave,
+            sock_m.try_clone()?,
+            opts.delay_master_to_slave.clone(),
+            opts.impair_master_to_slave,
+        ),
+        (
+            Direction::SlaveToMaster,
+            sock_s.try_clone()?,
+            opts.delay_slave_to_master.clone(),
+            opts.impair_slave_to_master,
+        ),
     ] {
         let tx = pending_tx.clone();
         let stop = stop.clone();
@@ -317,7 +328,12 @@ struct ReleaseQueue {
 
 impl ReleaseQueue {
     fn with_capacity(n: usize) -> Self {
-        ReleaseQueue { heap: BinaryHeap::with_capacity(n), slots: Vec::with_capacity(n), free: Vec::with_capacity(n), order: 0 }
+        ReleaseQueue {
+            heap: BinaryHeap::with_capacity(n),
+            slots: Vec::with_capacity(n),
+            free: Vec::with_capacity(n),
+            order: 0,
+        }
     }
 
     fn push(&mut self, p: Pending) {

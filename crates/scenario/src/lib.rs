@@ -6,7 +6,7 @@ mod raw;
 mod validate;
 
 pub use raw::*;
-pub use validate::{InputSpec, LinkSpec, RobotSpec, Scenario, SideSpec};
+pub use validate::{parse_trace, InputSpec, LinkSpec, RobotSpec, Scenario, SideSpec};
 
 use std::fmt;
 use std::path::{Path, PathBuf};

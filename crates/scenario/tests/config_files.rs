@@ -286,7 +286,11 @@ fn missing_required_delay_field() {
 #[test]
 fn delay_field_not_used_by_kind() {
     let text = comparison_text();
-    let bad = replace_once(&text, "amplitude_s = 0.6, omega_rad_s = 1.0 }", "amplitude_s = 0.6, omega_rad_s = 1.0, delay_s = 0.1 }");
+    let bad = replace_once(
+        &text,
+        "amplitude_s = 0.6, omega_rad_s = 1.0 }",
+        "amplitude_s = 0.6, omega_rad_s = 1.0, delay_s = 0.1 }",
+    );
     expect_error(&bad, "delays.master_to_slave.delay_s", &["not used"]);
 }
 
@@ -296,7 +300,8 @@ const M2S_LINE: &str = "master_to_slave = { kind = \"sin-squared\", amplitude_s 
 /// written with `trace_body` unless `None`.
 fn with_trace(trace_name: &str, trace_body: Option<&str>) -> (Written, String) {
     let text = comparison_text();
-    let bad = replace_once(&text, M2S_LINE, &format!("master_to_slave = {{ kind = \"trace\", file = \"{trace_name}\" }}"));
+    let bad =
+        replace_once(&text, M2S_LINE, &format!("master_to_slave = {{ kind = \"trace\", file = \"{trace_name}\" }}"));
     let w = write_scenario(&bad);
     if let Some(body) = trace_body {
         std::fs::write(w.path.parent().unwrap().join(trace_name), body).unwrap();
@@ -390,7 +395,8 @@ fn wrong_vector_length_input() {
     expect_error(&bad, "master.input.amplitude_nm", &["3 entries", "got 2"]);
 }
 
-const PAYLOAD_LINE: &str = "payload = { mass_kg = 0.04, length_m = 0.06, damping_nms_per_rad = 2e-4, initial_angle_rad = 0.0 }";
+const PAYLOAD_LINE: &str =
+    "payload = { mass_kg = 0.04, length_m = 0.06, damping_nms_per_rad = 2e-4, initial_angle_rad = 0.0 }";
 
 fn with_wall(joint: usize) -> String {
     let text = comparison_text();

@@ -202,18 +202,25 @@ fn torque_never_exceeds_tau_max() {
 #[test]
 fn summary_matches_rows() {
     const TOL: f64 = 1e-12;
-    for (name, kind) in [
-        ("comparison", ControllerKind::Paper),
-        ("comparison", ControllerKind::Baseline),
-        ("planar-free-motion", ControllerKind::Paper),
+    // With the shipped tau_M = 0.2 the torques stay below 0.95 tau_M, so the saturated fraction
+    // is 0 there; a run with tau_M = 0.1 saturates part of the time and checks the count itself.
+    let mut saturating = 0;
+    for (name, kind, tau_max) in [
+        ("comparison", ControllerKind::Paper, None),
+        ("comparison", ControllerKind::Baseline, None),
+        ("planar-free-motion", ControllerKind::Paper, None),
+        ("comparison", ControllerKind::Paper, Some(0.1)),
     ] {
-        let s = load(name);
+        let mut s = load(name);
+        if let Some(t) = tau_max {
+            s.tau_max_nm = t;
+        }
         let run = simulate(&s, kind, true);
         let sum = &run.summary;
         let t = Table::new(&run);
         let n = s.robot.joints();
         let rows = t.rows();
-        let what = format!("{name} / {}", kind.as_str());
+        let what = format!("{name} / {} / tau_M {}", kind.as_str(), s.tau_max_nm);
         assert_eq!(sum.joints, n);
         assert_eq!(sum.ticks, rows as u64);
         assert_close(&format!("{what}: duration"), sum.duration_s, rows as f64 * s.period_s(), 1e-9);
@@ -248,8 +255,12 @@ fn summary_matches_rows() {
             let saturated = (0..rows).filter(|&k| cols.iter().any(|c| c[k].abs() > threshold)).count();
             let frac = saturated as f64 / rows as f64;
             assert_close(&format!("{what}: saturated fraction {side}"), reported, frac, TOL);
+            if tau_max.is_some() && frac > 0.0 && frac < 1.0 {
+                saturating += 1;
+            }
         }
     }
+    assert!(saturating > 0, "the tau_M = 0.1 run never saturated: the saturated-fraction check tested nothing");
 }
 
 /// The delay columns are the scenario's profiles at each row's time, and time advances by dt.
@@ -308,10 +319,7 @@ fn obstacle_stops_slave_and_pushes_master_back() {
     let master_free = max_of(&tf.col("qm1"));
     assert!(slave_obstacle < 0.1 + 0.02, "obstacle: slave max q1 = {slave_obstacle}");
     assert!(slave_free > 0.2, "free-motion: slave max q1 = {slave_free}");
-    assert!(
-        master_obstacle < master_free,
-        "master max q1: obstacle {master_obstacle} !< free-motion {master_free}"
-    );
+    assert!(master_obstacle < master_free, "master max q1: obstacle {master_obstacle} !< free-motion {master_free}");
     // The summary's range says the same.
     assert_eq!(obstacle.summary.q_range_rad.slave[0][1], slave_obstacle);
 }
@@ -342,46 +350,30 @@ fn planar_runs_with_two_joints() {
     assert!(run.summary.max_sync_error_rad.iter().all(|e| e.is_finite()));
 }
 
-/// Sanity: without delays the paper's controller synchronizes better than with the paper's
-/// delays.
+/// Sanity: without delays both controllers synchronize better than with the paper's delays, on
+/// every joint, in `free-motion` (the hand-driven scenario of Fig. 3).
+///
+/// (`comparison` is not used here: its 0.6 Nm joint-3 input drives the arms into the joint stops
+/// when the delays are short, so its RMS sync error is not monotonic in the delay.)
 #[test]
 fn zero_delay_tracks_better_than_paper_delays() {
-    let delayed = load("comparison");
+    let delayed = load("free-motion");
     let mut undelayed = delayed.clone();
     undelayed.delay_master_to_slave = DelayProfile::Constant { delay_s: 0.0 };
     undelayed.delay_slave_to_master = DelayProfile::Constant { delay_s: 0.0 };
-    let d = simulate(&delayed, ControllerKind::Paper, true).summary;
-    let z = simulate(&undelayed, ControllerKind::Paper, true).summary;
-    assert_eq!(z.failure, None);
-    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    assert!(
-        norm(&z.rms_sync_error_rad) < norm(&d.rms_sync_error_rad),
-        "RMS sync: zero delay {:?} vs paper delays {:?}",
-        z.rms_sync_error_rad,
-        d.rms_sync_error_rad
-    );
-    for i in 0..3 {
-        assert!(
-            z.rms_sync_error_rad[i] < d.rms_sync_error_rad[i],
-            "joint {}: zero delay {} !< paper delays {}",
-            i + 1,
-            z.rms_sync_error_rad[i],
-            d.rms_sync_error_rad[i]
-        );
-    }
-}
-
-#[test]
-fn zz_explore() {
-    for name in ["comparison", "comparison-nopayload", "free-motion"] {
-        for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
-            for d in [0.0, 1e-6, 0.001, 0.002, 0.004, 0.01, 0.05, 0.1, 0.2, 0.4] {
-                let mut s = load(name);
-                s.delay_master_to_slave = DelayProfile::Constant { delay_s: d };
-                s.delay_slave_to_master = DelayProfile::Constant { delay_s: d };
-                let z = simulate(&s, kind, true).summary;
-                println!("{name} {kind:?} T={d}: rms {:?} max {:?}", z.rms_sync_error_rad, z.max_sync_error_rad);
-            }
+    for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
+        let d = simulate(&delayed, kind, true).summary;
+        let z = simulate(&undelayed, kind, true).summary;
+        assert_eq!(z.failure, None);
+        for i in 0..3 {
+            assert!(
+                z.rms_sync_error_rad[i] < d.rms_sync_error_rad[i],
+                "{}: joint {}: zero delay {} !< paper delays {}",
+                kind.as_str(),
+                i + 1,
+                z.rms_sync_error_rad[i],
+                d.rms_sync_error_rad[i]
+            );
         }
     }
 }

@@ -1,0 +1,106 @@
+//! Command-line options shared by the `master` and `slave` executables, turned into checked
+//! [`NodeOptions`]. Exit codes of the front ends: 0 success, 1 a run failure, 2 bad usage, a bad
+//! scenario file or an unusable address.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use clap::Parser;
+use teleop_scenario::{ControllerKind, Scenario};
+
+use crate::node::{NodeOptions, Role};
+use crate::rt::RtMode;
+
+/// Options of a node process.
+#[derive(Debug, Parser)]
+pub struct NodeArgs {
+    /// The scenario file (robot, controller gains, rate, duration, initial states).
+    pub scenario: PathBuf,
+    /// Local UDP address to bind, e.g. 127.0.0.1:47100 (port 0 picks a free one).
+    #[arg(long)]
+    pub bind: SocketAddr,
+    /// Where to send this side's state: the delay proxy, or the other node directly.
+    #[arg(long)]
+    pub peer: SocketAddr,
+    /// Accept datagrams only from this address (default: any sender).
+    #[arg(long)]
+    pub accept_from: Option<SocketAddr>,
+    /// Output directory: samples.csv while running, summary.json on exit.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Override the scenario's rate (Hz); the period must be a whole number of microseconds.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+    /// Controller (default: the scenario's).
+    #[arg(long, value_parser = ["paper", "baseline"])]
+    pub controller: Option<String>,
+    /// Real-time settings for the tick thread: SCHED_FIFO, mlockall, CPU affinity.
+    #[arg(long, default_value = "try", value_parser = ["enforce", "try", "off"])]
+    pub rt: String,
+    /// SCHED_FIFO priority (1..=99).
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: i32,
+    /// Pin the tick thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Spin for this long before each deadline (us); the rest of the wait sleeps.
+    #[arg(long, default_value_t = 100)]
+    pub spin_us: u64,
+    /// Start the session clock at this wall-clock time (ms since the Unix epoch), so that the
+    /// master, the slave and the proxy share t = 0. Default: start at once.
+    #[arg(long)]
+    pub start_at_unix_ms: Option<u64>,
+}
+
+impl NodeArgs {
+    /// Load and check everything; errors are for exit code 2.
+    pub fn into_options(self, role: Role) -> Result<NodeOptions, String> {
+        let mut scenario = Scenario::load(&self.scenario).map_err(|e| e.to_string())?;
+        if let Some(d) = self.duration {
+            scenario.set_duration(d).map_err(|e| e.to_string())?;
+        }
+        if let Some(r) = self.rate_hz {
+            scenario.set_rate_hz(r).map_err(|e| e.to_string())?;
+        }
+        let controller = match self.controller.as_deref() {
+            None => scenario.controller,
+            Some(c) => ControllerKind::parse(c).ok_or_else(|| format!("--controller: unknown controller {c:?}"))?,
+        };
+        let rt = RtMode::parse(&self.rt).ok_or_else(|| format!("--rt: unknown mode {:?}", self.rt))?;
+        if self.peer.port() == 0 {
+            return Err(format!("--peer {}: port 0 is not an address to send to", self.peer));
+        }
+        if self.peer.ip().is_unspecified() {
+            return Err(format!("--peer {}: the unspecified address is not an address to send to", self.peer));
+        }
+        if let Some(cpu) = self.cpu {
+            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+            if cpu >= n {
+                return Err(format!("--cpu {cpu}: this machine has CPUs 0..={}", n - 1));
+            }
+        }
+        Ok(NodeOptions {
+            role,
+            scenario,
+            controller,
+            bind: self.bind,
+            peer: self.peer,
+            accept_from: self.accept_from,
+            out_dir: self.out,
+            rt,
+            rt_priority: self.rt_priority,
+            cpu: self.cpu,
+            spin_us: self.spin_us,
+            start_at: self.start_at_unix_ms.map(unix_ms),
+        })
+    }
+}
+
+/// A wall-clock instant from milliseconds since the Unix epoch.
+pub fn unix_ms(ms: u64) -> SystemTime {
+    UNIX_EPOCH + Duration::from_millis(ms)
+}

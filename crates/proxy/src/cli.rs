@@ -1,0 +1,197 @@
+//! Command-line options of the `delay-proxy` executable, turned into checked [`ProxyOptions`].
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use clap::Parser;
+use teleop_core::delay::{DelayProfile, Trace};
+use teleop_node::rt::RtMode;
+use teleop_scenario::Scenario;
+
+use crate::{Impairments, ProxyOptions};
+
+/// Options of the delay proxy.
+#[derive(Debug, Parser)]
+pub struct ProxyArgs {
+    /// A scenario file to take the delay profiles from (`[delays]`); flags override it.
+    pub scenario: Option<PathBuf>,
+    /// Where the master sends (the master's --peer).
+    #[arg(long)]
+    pub listen_master: SocketAddr,
+    /// Where the slave sends (the slave's --peer).
+    #[arg(long)]
+    pub listen_slave: SocketAddr,
+    /// The master's address (its --bind).
+    #[arg(long)]
+    pub master: SocketAddr,
+    /// The slave's address (its --bind).
+    #[arg(long)]
+    pub slave: SocketAddr,
+    /// Output directory: packets.csv, summary.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Delay on what the master sends: `sin2:AMP_S:OMEGA`, `cos2:AMP_S:OMEGA`, `const:S`,
+    /// `trace:FILE.csv` or `zero`. Default: the scenario's, else the paper's 0.6 sin^2 t.
+    #[arg(long)]
+    pub delay_m2s: Option<String>,
+    /// Delay on what the slave sends (same forms). Default: the scenario's, else 0.4 cos^2 2t.
+    #[arg(long)]
+    pub delay_s2m: Option<String>,
+    /// Drop this share of datagrams (percent, both directions).
+    #[arg(long, default_value_t = 0.0)]
+    pub loss_pct: f64,
+    /// Send this share of datagrams twice (percent, both directions).
+    #[arg(long, default_value_t = 0.0)]
+    pub dup_pct: f64,
+    /// Add a uniform extra delay in [0, jitter] (us, both directions).
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter_us: f64,
+    /// Drop this many consecutive datagrams ...
+    #[arg(long, default_value_t = 0)]
+    pub burst_loss: u64,
+    /// ... starting with the N-th datagram (0-based) of the direction ...
+    #[arg(long, default_value_t = 0)]
+    pub burst_start: u64,
+    /// ... of this direction.
+    #[arg(long, default_value = "m2s", value_parser = ["m2s", "s2m", "both"])]
+    pub burst_dir: String,
+    /// Seed of the impairments.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Spin for this long before each release (us).
+    #[arg(long, default_value_t = 60)]
+    pub spin_us: u64,
+    #[arg(long, default_value = "try", value_parser = ["enforce", "try", "off"])]
+    pub rt: String,
+    /// SCHED_FIFO priority of the release thread (above the nodes' default 80: a release is short
+    /// and must not wait for a node's spin).
+    #[arg(long, default_value_t = 85, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: i32,
+    /// Pin the release thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Start the session clock at this wall-clock time (ms since the Unix epoch).
+    #[arg(long)]
+    pub start_at_unix_ms: Option<u64>,
+}
+
+/// Parse a `--delay-*` flag.
+pub fn parse_profile(s: &str) -> Result<DelayProfile, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let num = |x: &str| -> Result<f64, String> {
+        let v: f64 = x.parse().map_err(|_| format!("{x:?} is not a number"))?;
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("{x:?} must be finite and >= 0"))
+        }
+    };
+    match parts.as_slice() {
+        ["zero"] => Ok(DelayProfile::ZERO),
+        ["const", d] => Ok(DelayProfile::Constant { delay_s: num(d)? }),
+        ["sin2", a, w] => Ok(DelayProfile::SinSquared { amplitude_s: num(a)?, omega_rad_s: num(w)? }),
+        ["cos2", a, w] => Ok(DelayProfile::CosSquared { amplitude_s: num(a)?, omega_rad_s: num(w)? }),
+        ["trace", path] => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+            let points = teleop_scenario::parse_trace(&text).map_err(|e| format!("{path}: {e}"))?;
+            Trace::new(points).map(DelayProfile::Trace).map_err(|e| format!("{path}: {e}"))
+        }
+        _ => Err(format!("{s:?}: expected sin2:AMP:OMEGA, cos2:AMP:OMEGA, const:S, trace:FILE or zero")),
+    }
+}
+
+impl ProxyArgs {
+    /// Load and check everything; errors are for exit code 2.
+    pub fn into_options(self) -> Result<ProxyOptions, String> {
+        let scenario = match &self.scenario {
+            Some(p) => Some(Scenario::load(p).map_err(|e| e.to_string())?),
+            None => None,
+        };
+        let pick = |flag: &Option<String>, name: &str, from: Option<DelayProfile>, default: DelayProfile| match flag {
+            Some(f) => parse_profile(f).map_err(|e| format!("--{name}: {e}")),
+            None => Ok(from.unwrap_or(default)),
+        };
+        let m2s = pick(
+            &self.delay_m2s,
+            "delay-m2s",
+            scenario.as_ref().map(|s| s.delay_master_to_slave.clone()),
+            DelayProfile::PAPER_MASTER,
+        )?;
+        let s2m = pick(
+            &self.delay_s2m,
+            "delay-s2m",
+            scenario.as_ref().map(|s| s.delay_slave_to_master.clone()),
+            DelayProfile::PAPER_SLAVE,
+        )?;
+        for (name, v) in [("loss-pct", self.loss_pct), ("dup-pct", self.dup_pct)] {
+            if !(0.0..=100.0).contains(&v) {
+                return Err(format!("--{name} {v}: must be a percentage in 0..=100"));
+            }
+        }
+        if !self.jitter_us.is_finite() || self.jitter_us < 0.0 {
+            return Err(format!("--jitter-us {}: must be finite and >= 0", self.jitter_us));
+        }
+        if let Some(d) = self.duration {
+            if !d.is_finite() || d <= 0.0 {
+                return Err(format!("--duration {d}: must be > 0"));
+            }
+        }
+        let base = Impairments {
+            loss: self.loss_pct / 100.0,
+            duplicate: self.dup_pct / 100.0,
+            jitter_us: self.jitter_us,
+            burst_loss: 0,
+            burst_start: 0,
+        };
+        let burst = Impairments { burst_loss: self.burst_loss, burst_start: self.burst_start, ..base };
+        let (im, is) = match self.burst_dir.as_str() {
+            "m2s" => (burst, base),
+            "s2m" => (base, burst),
+            _ => (burst, burst),
+        };
+        for (name, a) in [("master", self.master), ("slave", self.slave)] {
+            if a.port() == 0 || a.ip().is_unspecified() {
+                return Err(format!("--{name} {a}: not an address to send to"));
+            }
+        }
+        let rt = RtMode::parse(&self.rt).ok_or_else(|| format!("--rt: unknown mode {:?}", self.rt))?;
+        Ok(ProxyOptions {
+            listen_master: self.listen_master,
+            listen_slave: self.listen_slave,
+            slave: self.slave,
+            master: self.master,
+            delay_master_to_slave: m2s,
+            delay_slave_to_master: s2m,
+            impair_master_to_slave: im,
+            impair_slave_to_master: is,
+            seed: self.seed,
+            out_dir: self.out,
+            duration_s: self.duration,
+            spin_us: self.spin_us,
+            rt,
+            rt_priority: self.rt_priority,
+            cpu: self.cpu,
+            start_at: self.start_at_unix_ms.map(teleop_node::cli::unix_ms),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profiles_parse() {
+        assert_eq!(parse_profile("sin2:0.6:1"), Ok(DelayProfile::PAPER_MASTER));
+        assert_eq!(parse_profile("cos2:0.4:2"), Ok(DelayProfile::PAPER_SLAVE));
+        assert_eq!(parse_profile("const:0.1"), Ok(DelayProfile::Constant { delay_s: 0.1 }));
+        assert_eq!(parse_profile("zero"), Ok(DelayProfile::ZERO));
+        assert!(parse_profile("const:-1").is_err());
+        assert!(parse_profile("sin2:0.6").is_err());
+        assert!(parse_profile("wobble").is_err());
+        assert!(parse_profile("trace:/nonexistent.csv").is_err());
+    }
+}

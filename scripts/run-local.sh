@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# Run the three-process demo on localhost: delay-proxy, slave and master as real processes over
+# UDP, the paper's delays in the proxy, then plots and one summary table.
+#
+#   scripts/run-local.sh <scenario.toml> <duration_s> <out_dir>
+#
+# Leaves <out_dir>/master, <out_dir>/slave, <out_dir>/proxy (samples.csv / packets.csv,
+# summary.json, PNG plots) and <out_dir>/sim (the in-process simulation of the same scenario and
+# duration, for comparison). Environment: PORT_BASE (default 47100; four UDP ports from it),
+# RT (enforce|try|off, default try), PROFILE (cargo profile, default release).
+set -euo pipefail
+
+if [ $# -ne 3 ]; then
+    echo "usage: $0 <scenario.toml> <duration_s> <out_dir>" >&2
+    exit 2
+fi
+scenario=$1
+duration=$2
+out=$3
+[ -f "$scenario" ] || { echo "$0: no such scenario file: $scenario" >&2; exit 2; }
+
+root=$(cd "$(dirname "$0")/.." && pwd)
+profile=${PROFILE:-release}
+rt=${RT:-try}
+base=${PORT_BASE:-47100}
+master_port=$base
+slave_port=$((base + 1))
+proxy_m_port=$((base + 2))
+proxy_s_port=$((base + 3))
+
+echo "== building ($profile)"
+(cd "$root" && cargo build --quiet --profile "$profile" --bins)
+bin="$root/target/$profile"
+[ "$profile" = dev ] && bin="$root/target/debug"
+
+mkdir -p "$out"
+ncpu=$(nproc 2>/dev/null || echo 1)
+cpu_master=0
+cpu_slave=$(( ncpu > 1 ? 1 : 0 ))
+# Shared t = 0 for the three processes, 1.5 s from now.
+start_ms=$(( $(date +%s%3N) + 1500 ))
+
+echo "== starting delay-proxy, slave, master (t = 0 at unix ms $start_ms, ${duration} s)"
+"$bin/delay-proxy" "$scenario" \
+    --listen-master "127.0.0.1:$proxy_m_port" --listen-slave "127.0.0.1:$proxy_s_port" \
+    --master "127.0.0.1:$master_port" --slave "127.0.0.1:$slave_port" \
+    --out "$out/proxy" --rt "$rt" --start-at-unix-ms "$start_ms" >"$out/proxy.log" 2>&1 &
+proxy_pid=$!
+"$bin/slave" "$scenario" --bind "127.0.0.1:$slave_port" --peer "127.0.0.1:$proxy_s_port" \
+    --out "$out/slave" --duration "$duration" --rt "$rt" --cpu "$cpu_slave" \
+    --start-at-unix-ms "$start_ms" >"$out/slave.log" 2>&1 &
+slave_pid=$!
+"$bin/master" "$scenario" --bind "127.0.0.1:$master_port" --peer "127.0.0.1:$proxy_m_port" \
+    --out "$out/master" --duration "$duration" --rt "$rt" --cpu "$cpu_master" \
+    --start-at-unix-ms "$start_ms" >"$out/master.log" 2>&1 &
+master_pid=$!
+
+cleanup() { kill "$master_pid" "$slave_pid" "$proxy_pid" 2>/dev/null || true; }
+trap cleanup INT TERM
+
+status=0
+wait "$master_pid" || { echo "master exited with $? (see $out/master.log)" >&2; status=1; }
+wait "$slave_pid" || { echo "slave exited with $? (see $out/slave.log)" >&2; status=1; }
+# The nodes are done: let the proxy release what it still holds, then stop it.
+if kill -0 "$proxy_pid" 2>/dev/null; then
+    sleep 0.7
+    kill -TERM "$proxy_pid" 2>/dev/null || true
+    wait "$proxy_pid" || echo "delay-proxy exited with $? (see $out/proxy.log)" >&2
+else
+    wait "$proxy_pid" && echo "delay-proxy had already stopped" >&2 || echo "delay-proxy died during the run (exit $?; see $out/proxy.log)" >&2
+fi
+
+echo "== simulating the same scenario in-process for comparison"
+"$bin/teleop" sim "$scenario" --duration "$duration" --out "$out/sim" --allow-unproven-gains >/dev/null
+for d in master slave; do
+    [ -f "$out/$d/samples.csv" ] && "$bin/teleop" plot "$out/$d" >/dev/null
+done
+"$bin/teleop" report "$out"
+exit $status
