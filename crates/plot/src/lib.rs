@@ -62,8 +62,9 @@ pub const MAX_JOINTS: usize = 16;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlotError {
-    /// A file could not be read or a directory could not be created.
-    #[error("{}: {source}", path.display())]
+    /// A file could not be read or a directory could not be created. (The cause is the error's
+    /// `source`, printed by `{:#}` in an error chain; it is not repeated here.)
+    #[error("cannot access {}", path.display())]
     Io {
         /// The file or directory concerned.
         path: PathBuf,

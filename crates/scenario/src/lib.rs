@@ -81,24 +81,14 @@ pub fn parse_raw(text: &str, path: &Path) -> Result<RawScenario, ConfigError> {
         let field = e.path().to_string();
         let inner = e.into_inner();
         let msg = inner.message().to_string();
-        // For an unknown field serde reports the containing table; name the field itself.
-        let field = match unknown_field_name(&msg) {
-            Some(name) if field == "." || field.is_empty() => name,
-            Some(name) => format!("{field}.{name}"),
-            None if field == "." || field.is_empty() => "(top level)".into(),
-            None => field,
-        };
+        // The path already ends with an unknown field's own key.
+        let field = if field == "." || field.is_empty() { "(top level)".into() } else { field };
         let mut reason = msg;
         if let Some((line, col)) = inner.span().map(|s| line_col(text, s.start)) {
             reason = format!("{reason} (line {line}, column {col})");
         }
         err(field, reason)
     })
-}
-
-fn unknown_field_name(msg: &str) -> Option<String> {
-    let rest = msg.strip_prefix("unknown field `")?;
-    Some(rest[..rest.find('`')?].to_string())
 }
 
 fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
