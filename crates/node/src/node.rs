@@ -326,6 +326,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     let spin_ns = opts.spin_us * 1000;
     let (rt_mode, prio, cpu, start_at) = (opts.rt, opts.rt_priority, opts.cpu, opts.start_at);
     let started = Instant::now();
+    let cpu_at_start = rt::process_cpu_seconds();
     let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
         move || -> Result<(NodeTick<N, R>, RtStatus, bool), rt::RtError> {
             let status = rt::apply(rt_mode, prio, cpu)?;
@@ -368,6 +369,9 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         m.insert("tau_max_nm".into(), opts.scenario.tau_max_nm.into());
         m.insert("rows_written".into(), rows_written.into());
         m.insert("wall_time_s".into(), wall.into());
+        let cpu = rt::process_cpu_seconds() - cpu_at_start;
+        m.insert("cpu_time_s".into(), cpu.into());
+        m.insert("cpu_share_of_one_core".into(), (if wall > 0.0 { cpu / wall } else { 0.0 }).into());
         m.insert("session_id".into(), format!("{session_id:016x}").into());
         m.insert("bind".into(), local.to_string().into());
         m.insert("peer".into(), opts.peer.to_string().into());

@@ -62,7 +62,7 @@ pub struct ProxyArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Spin for this long before each release (us).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 40)]
     pub spin_us: u64,
     #[arg(long, default_value = "try", value_parser = ["enforce", "try", "off"])]
     pub rt: String,

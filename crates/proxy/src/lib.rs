@@ -16,10 +16,10 @@ use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant, SystemTime};
 
-use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender};
+use crossbeam_channel::{bounded, Receiver, Sender};
 use teleop_core::delay::{release_time, DelayProfile};
 use teleop_node::rt::{self, RtMode};
 use teleop_node::timing::{Clock, Histogram, MonotonicClock};
@@ -146,8 +146,9 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
     let sock_m = bind(opts.listen_master)?;
     let sock_s = bind(opts.listen_slave)?;
     let origin = wait_for(opts.start_at);
+    let (started, cpu_at_start) = (Instant::now(), rt::process_cpu_seconds());
     let clock = MonotonicClock::starting_at(origin);
-    let (pending_tx, pending_rx) = bounded::<Pending>(8192);
+    let queue = Arc::new(Shared { queue: Mutex::new(ReleaseQueue::with_capacity(8192)), scheduler: OnceLock::new() });
     let (log_tx, log_rx) = bounded::<PacketLog>(65536);
     let log_path = opts.out_dir.join("packets.csv");
     let logger = std::thread::Builder::new().name("packet-log".into()).spawn(move || write_log(log_path, log_rx))?;
@@ -167,7 +168,7 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
             opts.impair_slave_to_master,
         ),
     ] {
-        let tx = pending_tx.clone();
+        let tx = queue.clone();
         let stop = stop.clone();
         let seed = opts.seed ^ (dir as u64 + 1).wrapping_mul(0xa076_1d64_78bd_642f);
         receivers.push(
@@ -176,19 +177,21 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
                 .spawn(move || receive(dir, sock, profile, ImpairmentRule::new(imp, seed), clock, tx, stop))?,
         );
     }
-    drop(pending_tx);
 
     let end_ns = opts.duration_s.map(|d| (d * 1e9) as u64);
     let sched_stop = stop.clone();
+    let sched_queue = queue.clone();
     let (rt_mode, prio, cpu, spin_ns) = (opts.rt, opts.rt_priority, opts.cpu, opts.spin_us * 1000);
     let targets = [(sock_s, opts.slave), (sock_m, opts.master)];
     let profiles = [opts.delay_master_to_slave.clone(), opts.delay_slave_to_master.clone()];
     let scheduler = std::thread::Builder::new().name("release".into()).spawn(move || {
         let status = rt::apply(rt_mode, prio, cpu)?;
-        let r = schedule(pending_rx, targets, profiles, clock, spin_ns, end_ns, sched_stop, log_tx);
+        let r = schedule(&sched_queue, targets, profiles, clock, spin_ns, end_ns, sched_stop, log_tx);
         rt::back_to_normal();
         Ok::<_, rt::RtError>((r, status))
     })?;
+    let _ = queue.scheduler.set(scheduler.thread().clone());
+    queue.wake();
     let (sched, status) = scheduler.join().map_err(|_| ProxyError::Thread)??;
     stop.store(true, Ordering::Relaxed);
     let mut counts = [DirCounts::default(); 2];
@@ -215,8 +218,13 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
             "applied_minus_profile_signed_mean_us": if s.forwarded > 0 { s.delay_error_sum_us / s.forwarded as f64 } else { 0.0 },
         })
     };
+    let wall = started.elapsed().as_secs_f64();
+    let cpu = rt::process_cpu_seconds() - cpu_at_start;
     let summary = serde_json::json!({
         "role": "proxy",
+        "wall_time_s": wall,
+        "cpu_time_s": cpu,
+        "cpu_share_of_one_core": if wall > 0.0 { cpu / wall } else { 0.0 },
         "master_to_slave": dir_json(Direction::MasterToSlave),
         "slave_to_master": dir_json(Direction::SlaveToMaster),
         "profiles": {
@@ -230,7 +238,6 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
         },
         "packets_logged": logged,
         "log_rows_dropped": sched.log_dropped,
-        "pending_dropped": sched.queue_full,
         "spin_us": opts.spin_us,
         "rt": serde_json::to_value(&status).unwrap_or_default(),
         "listen_master": opts.listen_master.to_string(),
@@ -258,7 +265,7 @@ fn receive(
     profile: DelayProfile,
     mut rule: ImpairmentRule,
     clock: MonotonicClock,
-    tx: Sender<Pending>,
+    tx: Arc<Shared>,
     stop: Arc<AtomicBool>,
 ) -> (Direction, DirCounts) {
     let mut counts = DirCounts::default();
@@ -291,9 +298,7 @@ fn receive(
         let mut p = Pending { release_ns, direction: dir, len, bytes: [0; MAX_DATAGRAM], seq, arrival_ns, t_send_ns };
         p.bytes[..len].copy_from_slice(&buf[..len]);
         for _ in 0..copies {
-            if tx.send(p).is_err() {
-                return (dir, counts);
-            }
+            tx.push(p);
         }
         counts.duplicated += u64::from(copies > 1);
     }
@@ -313,7 +318,6 @@ struct DirStats {
 struct SchedulerReport {
     per_dir: [DirStats; 2],
     log_dropped: u64,
-    queue_full: u64,
 }
 
 /// Datagrams ordered by release time, then by arrival (a min-heap of keys over a slab of
@@ -367,9 +371,41 @@ impl ReleaseQueue {
     }
 }
 
+/// The release queue shared by the receivers and the scheduler. A receiver wakes the scheduler
+/// only when its datagram becomes the earliest (in-order traffic does not wake it at all).
+#[derive(Debug)]
+struct Shared {
+    queue: Mutex<ReleaseQueue>,
+    scheduler: OnceLock<std::thread::Thread>,
+}
+
+impl Shared {
+    fn lock(&self) -> std::sync::MutexGuard<'_, ReleaseQueue> {
+        self.queue.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn push(&self, p: Pending) {
+        let earliest = {
+            let mut q = self.lock();
+            let before = q.next_release();
+            q.push(p);
+            before.is_none_or(|b| p.release_ns < b)
+        };
+        if earliest {
+            self.wake();
+        }
+    }
+
+    fn wake(&self) {
+        if let Some(t) = self.scheduler.get() {
+            t.unpark();
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn schedule(
-    rx: Receiver<Pending>,
+    shared: &Shared,
     targets: [(UdpSocket, SocketAddr); 2],
     profiles: [DelayProfile; 2],
     clock: MonotonicClock,
@@ -378,7 +414,6 @@ fn schedule(
     stop: Arc<AtomicBool>,
     log: Sender<PacketLog>,
 ) -> SchedulerReport {
-    let mut queue = ReleaseQueue::with_capacity(8192);
     let new_stats = || DirStats {
         forwarded: 0,
         send_errors: 0,
@@ -386,75 +421,55 @@ fn schedule(
         delay_error: Histogram::new(),
         delay_error_sum_us: 0.0,
     };
-    let mut report = SchedulerReport { per_dir: [new_stats(), new_stats()], log_dropped: 0, queue_full: 0 };
-    let mut disconnected = false;
+    let mut report = SchedulerReport { per_dir: [new_stats(), new_stats()], log_dropped: 0 };
     loop {
         if stop.load(Ordering::Relaxed) || end_ns.is_some_and(|e| clock.now_ns() >= e) {
             break;
         }
-        // Take in everything that arrived.
-        while let Ok(p) = rx.try_recv() {
-            queue.push(p);
-        }
         let now = clock.now_ns();
-        let next = queue.next_release();
-        match next {
-            Some(r) if r <= now + spin_ns => {
-                // Spin to the release instant, then send everything due.
-                let mut t = clock.now_ns();
-                while t < r {
-                    std::hint::spin_loop();
-                    t = clock.now_ns();
-                }
-                while let Some(p) = queue.pop_due(clock.now_ns()) {
-                    let d = p.direction as usize;
-                    let (sock, addr) = &targets[d];
-                    let sent = sock.send_to(&p.bytes[..p.len], addr);
-                    let actual = clock.now_ns();
-                    let st = &mut report.per_dir[d];
-                    if sent.is_err() {
-                        st.send_errors += 1;
-                        continue;
-                    }
-                    st.forwarded += 1;
-                    st.release_error.record(actual.saturating_sub(p.release_ns));
-                    let profile_ns = (profiles[d].delay_at(actual as f64 * 1e-9) * 1e9) as u64;
-                    let applied = actual.saturating_sub(p.t_send_ns);
-                    let err = applied as i64 - profile_ns as i64;
-                    st.delay_error.record(err.unsigned_abs());
-                    st.delay_error_sum_us += err as f64 / 1000.0;
-                    let entry = PacketLog {
-                        direction: p.direction,
-                        seq: p.seq,
-                        arrival_ns: p.arrival_ns,
-                        t_send_ns: p.t_send_ns,
-                        scheduled_ns: p.release_ns,
-                        actual_ns: actual,
-                        profile_delay_ns: profile_ns,
-                    };
-                    if log.try_send(entry).is_err() {
-                        report.log_dropped += 1;
-                    }
-                }
+        let next = shared.lock().next_release();
+        let Some(r) = next.filter(|r| *r <= now + spin_ns) else {
+            // Sleep until shortly before the next release; a receiver unparks us for an earlier one.
+            let wait = next.map_or(50_000_000, |r| r - now - spin_ns);
+            std::thread::park_timeout(Duration::from_nanos(wait.min(50_000_000)));
+            continue;
+        };
+        // Spin to the release instant, then send everything due.
+        let mut t = clock.now_ns();
+        while t < r {
+            std::hint::spin_loop();
+            t = clock.now_ns();
+        }
+        loop {
+            let due = shared.lock().pop_due(clock.now_ns());
+            let Some(p) = due else { break };
+            let d = p.direction as usize;
+            let (sock, addr) = &targets[d];
+            let sent = sock.send_to(&p.bytes[..p.len], addr);
+            let actual = clock.now_ns();
+            let st = &mut report.per_dir[d];
+            if sent.is_err() {
+                st.send_errors += 1;
+                continue;
             }
-            _ => {
-                // Sleep until shortly before the next release, waking early for a new datagram.
-                let wait_ns = match next {
-                    Some(r) => r - now - spin_ns,
-                    None => 50_000_000,
-                };
-                if disconnected {
-                    if next.is_none() {
-                        break;
-                    }
-                    std::thread::sleep(Duration::from_nanos(wait_ns));
-                    continue;
-                }
-                match rx.recv_timeout(Duration::from_nanos(wait_ns)) {
-                    Ok(p) => queue.push(p),
-                    Err(RecvTimeoutError::Timeout) => {}
-                    Err(RecvTimeoutError::Disconnected) => disconnected = true,
-                }
+            st.forwarded += 1;
+            st.release_error.record(actual.saturating_sub(p.release_ns));
+            let profile_ns = (profiles[d].delay_at(actual as f64 * 1e-9) * 1e9) as u64;
+            let applied = actual.saturating_sub(p.t_send_ns);
+            let err = applied as i64 - profile_ns as i64;
+            st.delay_error.record(err.unsigned_abs());
+            st.delay_error_sum_us += err as f64 / 1000.0;
+            let entry = PacketLog {
+                direction: p.direction,
+                seq: p.seq,
+                arrival_ns: p.arrival_ns,
+                t_send_ns: p.t_send_ns,
+                scheduled_ns: p.release_ns,
+                actual_ns: actual,
+                profile_delay_ns: profile_ns,
+            };
+            if log.try_send(entry).is_err() {
+                report.log_dropped += 1;
             }
         }
     }
