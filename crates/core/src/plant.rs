@@ -324,8 +324,56 @@ fn advance<const N: usize>(s: &PlantState<N>, d: &Derivative<N>, h: f64) -> Plan
 
 /// Solve `m x = rhs` for a symmetric positive definite `m` by an `L D L^T` factorization
 /// (no square roots, one division per pivot). `Err` when a pivot is not positive.
+///
+/// For 2 and 3 joints the solve is in closed form (adjugate over determinant, positive definiteness
+/// by the leading principal minors): one division instead of a chain of them.
 #[inline]
 fn solve_spd<const N: usize>(m: Matrix<N>, rhs: Vector<N>) -> Result<Vector<N>, PlantError> {
+    if N == 3 {
+        return solve_spd3(&m, &rhs);
+    }
+    if N == 2 {
+        let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+        let det = a * d - b * b;
+        if a.is_nan() || a <= 0.0 || det.is_nan() || det <= 0.0 {
+            return Err(PlantError::SingularMass);
+        }
+        let inv = 1.0 / det;
+        let mut x = rhs;
+        x[0] = (d * rhs[0] - b * rhs[1]) * inv;
+        x[1] = (a * rhs[1] - b * rhs[0]) * inv;
+        return Ok(x);
+    }
+    solve_ldlt(m, rhs)
+}
+
+/// Closed-form 3x3 symmetric solve (only called with `N == 3`).
+#[inline]
+fn solve_spd3<const N: usize>(m: &Matrix<N>, r: &Vector<N>) -> Result<Vector<N>, PlantError> {
+    let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (d, e, f) = (m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    // Cofactors of the symmetric matrix [a b c; b d e; c e f].
+    let c00 = d * f - e * e;
+    let c01 = c * e - b * f;
+    let c02 = b * e - c * d;
+    let c11 = a * f - c * c;
+    let c12 = b * c - a * e;
+    let c22 = a * d - b * b;
+    let det = a * c00 + b * c01 + c * c02;
+    // Sylvester's criterion; the negated form also rejects NaN.
+    if !(a > 0.0 && c22 > 0.0 && det > 0.0) {
+        return Err(PlantError::SingularMass);
+    }
+    let inv = 1.0 / det;
+    let mut x = *r;
+    x[0] = (c00 * r[0] + c01 * r[1] + c02 * r[2]) * inv;
+    x[1] = (c01 * r[0] + c11 * r[1] + c12 * r[2]) * inv;
+    x[2] = (c02 * r[0] + c12 * r[1] + c22 * r[2]) * inv;
+    Ok(x)
+}
+
+/// `L D L^T` solve for any size.
+fn solve_ldlt<const N: usize>(m: Matrix<N>, rhs: Vector<N>) -> Result<Vector<N>, PlantError> {
     let mut l = Matrix::<N>::identity();
     let mut d = [0.0f64; N];
     let mut inv_d = [0.0f64; N];
@@ -403,6 +451,15 @@ mod tests {
         let x = solve_spd(a, b).expect("SPD");
         let y = a.cholesky().expect("SPD").solve(&b);
         assert!((x - y).norm() < 1e-14, "{x} vs {y}");
+        assert!((solve_ldlt(a, b).expect("SPD") - y).norm() < 1e-14);
+        let a2 = Matrix::<2>::new(2.0, 0.5, 0.5, 1.0);
+        let b2 = Vector::<2>::new(1.0, -1.0);
+        let y2 = a2.cholesky().expect("SPD").solve(&b2);
+        assert!((solve_spd(a2, b2).expect("SPD") - y2).norm() < 1e-14);
+        assert_eq!(solve_spd(Matrix::<2>::new(1.0, 2.0, 2.0, 1.0), b2), Err(PlantError::SingularMass));
+        let a4 = Matrix::<4>::identity() * 2.0 + Matrix::<4>::from_element(0.1);
+        let b4 = Vector::<4>::new(1.0, 2.0, 3.0, 4.0);
+        assert!((solve_spd(a4, b4).expect("SPD") - a4.cholesky().expect("SPD").solve(&b4)).norm() < 1e-14);
         let bad = Matrix::<3>::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert_eq!(solve_spd(bad, b), Err(PlantError::SingularMass));
         let nan = Matrix::<3>::from_element(f64::NAN);
