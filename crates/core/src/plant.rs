@@ -117,6 +117,94 @@ impl<const N: usize> PlantState<N> {
     }
 }
 
+/// The sinusoids of the exogenous input stepped through equally spaced instants by rotation:
+/// `(sin, cos)(a + k d)` from `(sin, cos)(a + (k-1) d)` and `(sin, cos)(d)`. Over the nine
+/// instants of a tick the rounding stays within a few ulps of direct evaluation.
+#[derive(Debug, Clone, Copy)]
+struct ExogenousRotor<const N: usize> {
+    kind: RotorKind<N>,
+    /// Current `(sin, cos)` of each sinusoid's phase, and the rotation per step.
+    sc: [(f64, f64); N],
+    sc3: [(f64, f64); 3],
+    rot: [(f64, f64); N],
+    rot3: [(f64, f64); 3],
+}
+
+#[derive(Debug, Clone, Copy)]
+enum RotorKind<const N: usize> {
+    None,
+    /// `f* = K x_d + B xdot_d`.
+    Point {
+        sines: [Sine; 3],
+        stiffness: f64,
+        damping: f64,
+    },
+    Joint([Sine; N]),
+}
+
+impl<const N: usize> ExogenousRotor<N> {
+    fn new(config: &PlantConfig<N>, t: f64, step: f64) -> Self {
+        let phase = |w: &Sine| (w.omega_rad_s * t + w.phase_rad).sin_cos();
+        let rot = |w: &Sine| (w.omega_rad_s * step).sin_cos();
+        let mut r = ExogenousRotor {
+            kind: RotorKind::None,
+            sc: [(0.0, 1.0); N],
+            sc3: [(0.0, 1.0); 3],
+            rot: [(0.0, 1.0); N],
+            rot3: [(0.0, 1.0); 3],
+        };
+        match (&config.exogenous, &config.impedance) {
+            (Exogenous::IntendedPoint(sines), Some(imp)) => {
+                r.kind =
+                    RotorKind::Point { sines: *sines, stiffness: imp.stiffness_n_per_m, damping: imp.damping_ns_per_m };
+                r.sc3 = std::array::from_fn(|i| phase(&sines[i]));
+                r.rot3 = std::array::from_fn(|i| rot(&sines[i]));
+            }
+            (Exogenous::JointTorque(sines), _) => {
+                r.kind = RotorKind::Joint(*sines);
+                r.sc = std::array::from_fn(|i| phase(&sines[i]));
+                r.rot = std::array::from_fn(|i| rot(&sines[i]));
+            }
+            // Without an impedance there is no hand to pull: validated away by the scenario.
+            (Exogenous::None, _) | (Exogenous::IntendedPoint(_), None) => {}
+        }
+        r
+    }
+
+    #[inline]
+    fn advance(&mut self) {
+        let turn = |(s, c): (f64, f64), (sr, cr): (f64, f64)| (s * cr + c * sr, c * cr - s * sr);
+        match self.kind {
+            RotorKind::None => {}
+            RotorKind::Point { .. } => {
+                for i in 0..3 {
+                    self.sc3[i] = turn(self.sc3[i], self.rot3[i]);
+                }
+            }
+            RotorKind::Joint(_) => {
+                for i in 0..N {
+                    self.sc[i] = turn(self.sc[i], self.rot[i]);
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn value(&self) -> ExogenousValue<N> {
+        match &self.kind {
+            RotorKind::None => ExogenousValue::Joint(Vector::<N>::zeros()),
+            RotorKind::Point { sines, stiffness, damping } => {
+                let x = Vector3::from_fn(|i, _| sines[i].amplitude * self.sc3[i].0);
+                let v = Vector3::from_fn(|i, _| sines[i].amplitude * sines[i].omega_rad_s * self.sc3[i].1);
+                ExogenousValue::Task(x * *stiffness + v * *damping)
+            }
+            RotorKind::Joint(sines) => {
+                ExogenousValue::Joint(Vector::<N>::from_fn(|i, _| sines[i].amplitude * self.sc[i].0))
+            }
+        }
+    }
+}
+
 /// The exogenous input at one instant.
 #[derive(Debug, Clone, Copy)]
 enum ExogenousValue<const N: usize> {
@@ -177,17 +265,20 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
     /// step 3, which is also the first RK4 stage, so it is computed once).
     ///
     /// The exogenous input depends only on time; it is evaluated once per distinct stage time
-    /// (`2 substeps + 1` times per tick, not `4 substeps`).
+    /// (`2 substeps + 1` times per tick, not `4 substeps`), by rotating each sinusoid's phase
+    /// through half sub-steps (one `sin_cos` per sinusoid per tick instead of nine `sin`).
     pub fn step(&mut self, t: f64, tau: &Vector<N>, dt: f64) -> Result<Vector<N>, PlantError> {
         let n = self.config.substeps.max(1);
         let h = dt / n as f64;
         let mut s = self.state;
-        let mut exo_start = self.exogenous_at(t);
+        let mut exo = ExogenousRotor::new(&self.config, t, 0.5 * h);
+        let mut exo_start = exo.value();
         let mut qdd_start = None;
-        for i in 0..n {
-            let t0 = t + h * i as f64;
-            let exo_mid = self.exogenous_at(t0 + 0.5 * h);
-            let exo_end = self.exogenous_at(t0 + h);
+        for _ in 0..n {
+            exo.advance();
+            let exo_mid = exo.value();
+            exo.advance();
+            let exo_end = exo.value();
             let k1 = self.derivative(&s, tau, &exo_start)?;
             qdd_start.get_or_insert(k1.qdd);
             let k2 = self.derivative(&advance(&s, &k1, 0.5 * h), tau, &exo_mid)?;
@@ -431,6 +522,38 @@ pub fn tanh_fast(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rotated_exogenous_input_matches_direct_evaluation() {
+        let sines = [
+            Sine { amplitude: 0.22, omega_rad_s: 0.5, phase_rad: 0.0 },
+            Sine { amplitude: 0.2, omega_rad_s: 0.35, phase_rad: 0.3 },
+            Sine { amplitude: 0.6, omega_rad_s: 0.8, phase_rad: -1.0 },
+        ];
+        let imp = Impedance { mass_kg: 0.2, damping_ns_per_m: 6.0, stiffness_n_per_m: 50.0 };
+        for exogenous in [Exogenous::JointTorque(sines), Exogenous::IntendedPoint(sines)] {
+            let config = PlantConfig::<3> {
+                impedance: Some(imp),
+                exogenous,
+                friction: Friction { viscous: 0.0, coulomb: 0.0, slope: 1.0 },
+                stops: None,
+                wall: None,
+                payload: None,
+                gravity: 9.81,
+                substeps: 4,
+            };
+            let plant = Plant::new(crate::Phantom::default(), config, PlantState::at_rest(Vector::<3>::zeros()));
+            let t = 1234.567;
+            let mut rotor = ExogenousRotor::new(&plant.config, t, 0.00025);
+            let jac = crate::Robot::jacobian(&plant.robot, &Vector::<3>::new(0.1, 0.2, 0.3));
+            for k in 0..9 {
+                let direct = plant.exogenous_at(t + 0.00025 * k as f64).joint_torque(&jac);
+                let rotated = rotor.value().joint_torque(&jac);
+                assert!((direct - rotated).norm() < 1e-12, "k = {k}: {direct} vs {rotated}");
+                rotor.advance();
+            }
+        }
+    }
 
     #[test]
     fn tanh_fast_matches_libm() {
