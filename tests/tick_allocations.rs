@@ -1,6 +1,6 @@
 //! A node's tick allocates nothing: a counting global allocator, armed only on the thread and
 //! for the span of `NodeTick::tick`, over thousands of ticks with real loopback traffic in (valid
-//! and malformed datagrams) and out.
+//! authenticated, unauthenticated and malformed datagrams) and out, with the watchdog running.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -13,7 +13,7 @@ use teleop_node::node::{NodeOptions, NodeTick, Role};
 use teleop_node::rt::RtMode;
 use teleop_node::timing::TickSlot;
 use teleop_scenario::{RobotSpec, Scenario};
-use teleop_wire::{encode, Kind, StateMessage, MAX_DATAGRAM};
+use teleop_wire::{encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
 
 struct Counting;
 
@@ -70,6 +70,7 @@ fn a_node_tick_allocates_nothing() {
         cpu: None,
         spin_us: 0,
         start_at: None,
+        key: Some(teleop_wire::Key::new([5; 32])),
     };
     let header = NodeTick::<3, Phantom>::header(Role::Master);
     let (rows, writer) = teleop_node::writer::spawn(&dir.path().join("samples.csv"), header, 1 << 14).expect("writer");
@@ -83,10 +84,13 @@ fn a_node_tick_allocates_nothing() {
         let t = k as f64 * 0.002;
         let msg = StateMessage::new(Kind::SlaveState, 99, k, k * 2_000_000, &[0.1 * t.sin(), 0.1, -0.1], &[0.0; 3])
             .expect("valid");
-        let n = encode(&msg, &mut buf).expect("fits");
+        let n = encode_authenticated(&msg, &Key::new([5; 32]), &mut buf).expect("fits");
         peer.send_to(&buf[..n], node_addr).expect("send");
         if k % 7 == 0 {
             peer.send_to(b"not a datagram of ours", node_addr).expect("send");
+            // Unauthenticated and replayed datagrams are rejected too.
+            let n = encode(&msg, &mut buf).expect("fits");
+            peer.send_to(&buf[..n], node_addr).expect("send");
         }
         let slot =
             TickSlot { index: k, deadline_ns: k * 2_000_000, lateness_ns: 1_000, skipped: u64::from(k % 1000 == 999) };
@@ -104,7 +108,8 @@ fn a_node_tick_allocates_nothing() {
     // The ticks did real work: datagrams were received, garbage rejected, rows written.
     let summary = node.summary();
     assert!(summary["packets"]["received"].as_u64().expect("received") > 5000, "{summary:#}");
-    assert!(summary["packets"]["rejected"].as_u64().expect("rejected") > 700, "{summary:#}");
+    assert!(summary["packets"]["rejected"].as_u64().expect("rejected") > 1500, "{summary:#}");
+    assert!(summary["packets"]["rejected_by_reason"]["unauthenticated"].as_u64().expect("count") > 800, "{summary:#}");
     assert_eq!(summary["overruns"].as_u64(), Some(6), "{summary:#}");
     drop(node);
     assert_eq!(writer.join().expect("writer thread").expect("writer io"), 6000);

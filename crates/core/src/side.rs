@@ -80,6 +80,27 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         Ok(self.record(t, state, &obs, command, qdd))
     }
 
+    /// A tick whose applied torque blends the controller's with `other` (a watchdog's ramp back
+    /// from the safe state): `tau = alpha tau_controller + (1 - alpha) other.tau`, `alpha` in
+    /// `[0, 1]`. The controller runs and updates as in [`Side::tick`].
+    pub fn tick_blended(
+        &mut self,
+        t: f64,
+        remote: &JointSample<N>,
+        other: &Command<N>,
+        alpha: f64,
+    ) -> Result<TickRecord<N>, PlantError> {
+        let state = self.plant.state;
+        let obs = observation(t, &state, remote);
+        let own = self.controller.command(&obs);
+        let a = alpha.clamp(0.0, 1.0);
+        let command = Command { taubar: own.taubar, tau: own.tau * a + other.tau * (1.0 - a) };
+        let qdd = self.plant.step(t, &command.tau, self.dt)?;
+        let record = self.record(t, state, &obs, command, qdd);
+        self.controller.update(&obs, &qdd, self.dt);
+        Ok(record)
+    }
+
     fn record(
         &self,
         t: f64,

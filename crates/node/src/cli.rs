@@ -11,6 +11,7 @@ use teleop_scenario::{ControllerKind, Scenario};
 
 use crate::node::{NodeOptions, Role};
 use crate::rt::RtMode;
+use teleop_wire::Key;
 
 /// Options of a node process.
 #[derive(Debug, Parser)]
@@ -54,6 +55,10 @@ pub struct NodeArgs {
     /// master, the slave and the proxy share t = 0. Default: start at once.
     #[arg(long)]
     pub start_at_unix_ms: Option<u64>,
+    /// Pre-shared key (32 bytes, raw or as 64 hex digits) for authenticated datagrams. The file
+    /// must not be readable by others (chmod 600).
+    #[arg(long)]
+    pub key_file: Option<PathBuf>,
 }
 
 impl NodeArgs {
@@ -83,6 +88,10 @@ impl NodeArgs {
                 return Err(format!("--cpu {cpu}: this machine has CPUs 0..={}", n - 1));
             }
         }
+        let key = match &self.key_file {
+            Some(p) => Some(load_key(p)?),
+            None => None,
+        };
         Ok(NodeOptions {
             role,
             scenario,
@@ -96,8 +105,42 @@ impl NodeArgs {
             cpu: self.cpu,
             spin_us: self.spin_us,
             start_at: self.start_at_unix_ms.map(unix_ms),
+            key,
         })
     }
+}
+
+/// Read a pre-shared key: exactly 32 bytes, or 64 hex digits (surrounding whitespace allowed).
+/// A file that others can read is refused.
+pub fn load_key(path: &std::path::Path) -> Result<Key, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let meta = std::fs::metadata(path).map_err(|e| format!("--key-file {}: {e}", path.display()))?;
+    let mode = meta.permissions().mode();
+    if mode & 0o004 != 0 {
+        return Err(format!(
+            "--key-file {}: the key file is world-readable (mode {:o}); restrict it with `chmod 600 {}`",
+            path.display(),
+            mode & 0o777,
+            path.display()
+        ));
+    }
+    let bytes = std::fs::read(path).map_err(|e| format!("--key-file {}: {e}", path.display()))?;
+    if bytes.len() == 32 {
+        let mut k = [0u8; 32];
+        k.copy_from_slice(&bytes);
+        return Ok(Key::new(k));
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let hex = text.trim();
+    if hex.len() == 64 && hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        let mut k = [0u8; 32];
+        for (i, chunk) in hex.as_bytes().chunks(2).enumerate() {
+            let s = std::str::from_utf8(chunk).map_err(|_| "not hex".to_string())?;
+            k[i] = u8::from_str_radix(s, 16).map_err(|e| e.to_string())?;
+        }
+        return Ok(Key::new(k));
+    }
+    Err(format!("--key-file {}: expected 32 raw bytes or 64 hex digits, found {} bytes", path.display(), bytes.len()))
 }
 
 /// A wall-clock instant from milliseconds since the Unix epoch.

@@ -11,6 +11,7 @@ pub mod node;
 pub mod receiver;
 pub mod rt;
 pub mod timing;
+pub mod watchdog;
 pub mod writer;
 
 pub use node::{run, NodeOptions, NodeTick, Role};

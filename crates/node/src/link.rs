@@ -6,9 +6,12 @@ use std::net::{SocketAddr, UdpSocket};
 
 use serde::Serialize;
 use teleop_core::{JointSample, Vector};
-use teleop_wire::{decode, encode, Kind, StateMessage, MAX_DATAGRAM};
+use teleop_wire::{decode, decode_authenticated, encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
 
 use crate::receiver::{Arrival, SequenceTracker, StreamCounts};
+
+/// How many replaced peer sessions are remembered (and refused).
+const OLD_SESSIONS: usize = 16;
 
 /// Most datagrams handled per tick: a flood cannot stall the tick.
 pub const MAX_DATAGRAMS_PER_POLL: usize = 64;
@@ -27,6 +30,12 @@ pub struct Rejections {
     pub wrong_sender: u64,
     /// From a session the peer has since replaced.
     pub old_session: u64,
+    /// A key is configured and the datagram carries no tag.
+    pub unauthenticated: u64,
+    /// The tag does not verify under the configured key.
+    pub bad_tag: u64,
+    /// Authenticated, but its sequence is not above the newest seen (anti-replay).
+    pub replay: u64,
 }
 
 impl Rejections {
@@ -40,6 +49,9 @@ impl Rejections {
             + self.non_finite
             + self.wrong_sender
             + self.old_session
+            + self.unauthenticated
+            + self.bad_tag
+            + self.replay
     }
 
     fn count(&mut self, reason: &str) {
@@ -52,6 +64,9 @@ impl Rejections {
             "flags" => self.flags += 1,
             "non_finite" => self.non_finite += 1,
             "wrong_sender" => self.wrong_sender += 1,
+            "unauthenticated" => self.unauthenticated += 1,
+            "bad_tag" => self.bad_tag += 1,
+            "replay" => self.replay += 1,
             _ => self.old_session += 1,
         }
     }
@@ -68,7 +83,7 @@ pub struct PollOutcome {
 }
 
 /// Link settings.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct LinkConfig {
     pub own_kind: Kind,
     pub session_id: u64,
@@ -76,6 +91,9 @@ pub struct LinkConfig {
     pub peer: SocketAddr,
     /// Accept datagrams only from this address; `None` accepts any sender.
     pub accept_from: Option<SocketAddr>,
+    /// With a key, every datagram sent is tagged and every datagram received must verify, with
+    /// a strictly increasing sequence per session.
+    pub key: Option<Key>,
 }
 
 /// The endpoint.
@@ -90,9 +108,11 @@ pub struct Link<const N: usize> {
     sent: u64,
     send_errors: u64,
     peer_session: Option<u64>,
-    /// Sessions the peer has replaced (a small ring): their datagrams are dropped.
-    old_sessions: [u64; 4],
+    /// Sessions the peer has replaced (a ring of the last 16): their datagrams are dropped.
+    old_sessions: [u64; OLD_SESSIONS],
     old_len: usize,
+    old_next: usize,
+    sessions_seen: u64,
     tracker: SequenceTracker,
     /// Counts of sessions before the current one.
     past: StreamCounts,
@@ -119,8 +139,10 @@ impl<const N: usize> Link<N> {
             sent: 0,
             send_errors: 0,
             peer_session: None,
-            old_sessions: [0; 4],
+            old_sessions: [0; OLD_SESSIONS],
             old_len: 0,
+            old_next: 0,
+            sessions_seen: 0,
             tracker: SequenceTracker::new(),
             past: StreamCounts::default(),
             rejections: Rejections::default(),
@@ -157,7 +179,11 @@ impl<const N: usize> Link<N> {
             return;
         };
         self.next_seq += 1;
-        match encode(&msg, &mut self.tx) {
+        let encoded = match &self.config.key {
+            Some(k) => encode_authenticated(&msg, k, &mut self.tx),
+            None => encode(&msg, &mut self.tx),
+        };
+        match encoded {
             Ok(len) => match self.socket.send_to(&self.tx[..len], self.config.peer) {
                 Ok(_) => self.sent += 1,
                 Err(_) => self.send_errors += 1,
@@ -189,7 +215,12 @@ impl<const N: usize> Link<N> {
         if self.config.accept_from.is_some_and(|a| a != from) {
             return Err("wrong_sender");
         }
-        let msg = decode(&self.rx[..len]).map_err(|e| e.reason())?;
+        let bytes = &self.rx[..len];
+        let msg = match &self.config.key {
+            Some(k) => decode_authenticated(bytes, k),
+            None => decode(bytes),
+        }
+        .map_err(|e| e.reason())?;
         if msg.kind != self.peer_kind {
             return Err("kind");
         }
@@ -206,8 +237,10 @@ impl<const N: usize> Link<N> {
                 self.past.lost += c.lost;
                 self.past.duplicate += c.duplicate;
                 self.past.reordered += c.reordered;
-                self.old_sessions[self.old_len % 4] = s;
-                self.old_len = (self.old_len + 1).min(4);
+                self.old_sessions[self.old_next] = s;
+                self.old_next = (self.old_next + 1) % OLD_SESSIONS;
+                self.old_len = (self.old_len + 1).min(OLD_SESSIONS);
+                self.sessions_seen += 1;
                 self.tracker = SequenceTracker::new();
                 self.peer_session = Some(msg.session_id);
                 out.new_session = Some(msg.session_id);
@@ -215,7 +248,11 @@ impl<const N: usize> Link<N> {
             None => {
                 self.peer_session = Some(msg.session_id);
                 out.new_session = Some(msg.session_id);
+                self.sessions_seen += 1;
             }
+        }
+        if self.config.key.is_some() && self.tracker.highest().is_some_and(|h| msg.sequence <= h) {
+            return Err("replay");
         }
         if self.tracker.observe(msg.sequence) == Arrival::Fresh {
             self.remote = JointSample {
@@ -240,7 +277,8 @@ impl<const N: usize> Link<N> {
             "reordered": c.reordered + self.past.reordered,
             "rejected": self.rejections.total(),
             "rejected_by_reason": self.rejections,
-            "peer_sessions_seen": self.old_len + usize::from(self.peer_session.is_some()),
+            "peer_sessions_seen": self.sessions_seen,
+            "authenticated": self.config.key.is_some(),
         })
     }
 

@@ -9,15 +9,17 @@ use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
+use teleop_core::controller::{damping_only, Controller};
 use teleop_core::{JointSample, Phantom, PlanarArm, Robot, Side, Vector};
 use teleop_scenario::{ControllerKind, RobotSpec, Scenario};
 use teleop_sim::metrics::{Accumulator, TorqueStats};
 use teleop_sim::{side_for, SideName};
-use teleop_wire::Kind;
+use teleop_wire::{Key, Kind};
 
 use crate::link::{Link, LinkConfig};
 use crate::rt::{self, RtMode, RtStatus};
 use crate::timing::{Clock, FixedRate, Histogram, MonotonicClock, TickSlot};
+use crate::watchdog::{Action, LinkState, Thresholds, Transition, Watchdog};
 use crate::writer::{self, Row, RowSender};
 
 /// Which side this node is.
@@ -76,6 +78,8 @@ pub struct NodeOptions {
     pub spin_us: u64,
     /// Start the session clock at this wall-clock instant (all three processes can share t = 0).
     pub start_at: Option<SystemTime>,
+    /// Pre-shared key: authenticate what is sent, require it of what is received.
+    pub key: Option<Key>,
 }
 
 /// A node could not run.
@@ -102,6 +106,7 @@ pub enum Event {
     PeerSession { id: u64 },
     FirstSample { tick: u64 },
     PlantFailure { tick: u64 },
+    Link(Transition),
 }
 
 /// One node's per-tick machinery, separated from the loop so that a test can drive it
@@ -124,6 +129,9 @@ pub struct NodeTick<const N: usize, R> {
     torques: TorqueStats,
     first_sample_logged: bool,
     pub failed: bool,
+    pub watchdog: Watchdog,
+    safe_k1: f64,
+    tau_max: f64,
 }
 
 impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
@@ -141,7 +149,13 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         let initial_remote = JointSample::of(&s.initial_state::<N>(other));
         let link = Link::new(
             socket,
-            LinkConfig { own_kind: opts.role.kind(), session_id, peer: opts.peer, accept_from: opts.accept_from },
+            LinkConfig {
+                own_kind: opts.role.kind(),
+                session_id,
+                peer: opts.peer,
+                accept_from: opts.accept_from,
+                key: opts.key.clone(),
+            },
             initial_remote,
         )?;
         Ok(NodeTick {
@@ -161,6 +175,15 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
             torques: TorqueStats::new(N, s.tau_max_nm),
             first_sample_logged: false,
             failed: false,
+            watchdog: Watchdog::new(Thresholds::from_ms(
+                s.link.hold_after_ms,
+                s.link.safe_after_ms,
+                s.link.recover_ms,
+                s.link.startup_grace_ms,
+                s.period_s(),
+            )),
+            safe_k1: if opts.role == Role::Master { s.paper_master.k1 } else { s.paper_slave.k1 },
+            tau_max: s.tau_max_nm,
         })
     }
 
@@ -175,7 +198,7 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         for p in ["q", "dq"] {
             h.extend((1..=N).map(|i| format!("{p}{other}{i}")));
         }
-        h.extend(["remote_timestamp_s", "lateness_us", "skipped", "fresh"].map(String::from));
+        h.extend(["remote_timestamp_s", "lateness_us", "skipped", "fresh", "state"].map(String::from));
         if role == Role::Slave {
             h.push("phi".into());
         }
@@ -224,7 +247,21 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         }
         self.link.send(&self.side.sample(), now_ns);
         let remote = *self.link.remote();
-        let record = match self.side.tick(t, &remote) {
+        let (action, change) = self.watchdog.step(slot.index, poll.fresh);
+        if let Some(c) = change {
+            self.event(Event::Link(c));
+        }
+        let safe = damping_only(&self.side.plant.state.qd, self.safe_k1, self.tau_max);
+        let result = match action {
+            Action::Control => self.side.tick(t, &remote),
+            Action::Safe => self.side.tick_with(t, &remote, safe),
+            Action::ResetAndBlend(a) => {
+                self.side.controller.reset();
+                self.side.tick_blended(t, &remote, &safe, a)
+            }
+            Action::Blend(a) => self.side.tick_blended(t, &remote, &safe, a),
+        };
+        let record = match result {
             Ok(r) => r,
             Err(_) => {
                 self.fail(slot.index);
@@ -252,6 +289,7 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         row.push(slot.lateness_ns as f64 / 1000.0);
         row.push(slot.skipped as f64);
         row.push(if poll.fresh { 1.0 } else { 0.0 });
+        row.push(self.watchdog.state() as u8 as f64);
         if self.role == Role::Slave {
             row.push(record.state.phi);
         }
@@ -279,6 +317,8 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
             "dropped_rows": self.rows.dropped(),
             "dropped_log_events": self.dropped_events,
             "plant_failed": self.failed,
+            "link": self.watchdog.summary(self.dt),
+            "final_link_state": self.watchdog.state().as_str(),
         })
     }
 }
@@ -434,6 +474,14 @@ fn log_events(role: Role, rx: Receiver<Event>) {
             Event::PeerSession { id } => tracing::info!(role, session = format_args!("{id:016x}"), "peer session"),
             Event::FirstSample { tick } => tracing::info!(role, tick, "first remote sample"),
             Event::PlantFailure { tick } => tracing::error!(role, tick, "plant failed numerically; stopping"),
+            Event::Link(t) => {
+                let level_safe = t.to == LinkState::Safe;
+                if level_safe {
+                    tracing::warn!(role, tick = t.tick, from = t.from.as_str(), to = t.to.as_str(), "link state");
+                } else {
+                    tracing::info!(role, tick = t.tick, from = t.from.as_str(), to = t.to.as_str(), "link state");
+                }
+            }
         }
     }
 }

@@ -209,4 +209,7 @@ pub struct RawLink {
     pub hold_after_ms: Option<f64>,
     pub safe_after_ms: Option<f64>,
     pub recover_ms: Option<f64>,
+    /// Before the first remote sample a node tracks the peer's initial state for this long, then
+    /// goes safe if the peer is still silent.
+    pub startup_grace_ms: Option<f64>,
 }

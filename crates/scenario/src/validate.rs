@@ -80,11 +80,12 @@ pub struct LinkSpec {
     pub hold_after_ms: f64,
     pub safe_after_ms: f64,
     pub recover_ms: f64,
+    pub startup_grace_ms: f64,
 }
 
 impl Default for LinkSpec {
     fn default() -> Self {
-        LinkSpec { hold_after_ms: 50.0, safe_after_ms: 200.0, recover_ms: 100.0 }
+        LinkSpec { hold_after_ms: 50.0, safe_after_ms: 200.0, recover_ms: 100.0, startup_grace_ms: 1000.0 }
     }
 }
 
@@ -293,10 +294,11 @@ pub(crate) fn validate(raw: RawScenario, file: &Path) -> Result<Scenario, Config
             let hold = v.positive("link.hold_after_ms", l.hold_after_ms.unwrap_or(d.hold_after_ms))?;
             let safe = v.positive("link.safe_after_ms", l.safe_after_ms.unwrap_or(d.safe_after_ms))?;
             let recover = v.non_negative("link.recover_ms", l.recover_ms.unwrap_or(d.recover_ms))?;
+            let grace = v.positive("link.startup_grace_ms", l.startup_grace_ms.unwrap_or(d.startup_grace_ms))?;
             if safe <= hold {
                 return v.fail("link.safe_after_ms", format!("must be above hold_after_ms ({safe} <= {hold})"));
             }
-            LinkSpec { hold_after_ms: hold, safe_after_ms: safe, recover_ms: recover }
+            LinkSpec { hold_after_ms: hold, safe_after_ms: safe, recover_ms: recover, startup_grace_ms: grace }
         }
     };
     Ok(Scenario {

@@ -14,10 +14,12 @@
 //! 8        8     u64 LE    session id (random per node run)
 //! 16       8     u64 LE    sequence number (0, 1, 2, ... per session)
 //! 24       8     u64 LE    sender's monotonic timestamp, ns since its session start
-//! 32       4     u32 LE    flags (no bit defined in version 1: must be 0)
+//! 32       4     u32 LE    flags: bit 0 = authenticated (a tag follows); other bits 0
 //! 36       8 n   f64 LE    q   (rad)
 //! 36 + 8n  8 n   f64 LE    qdot (rad/s)
-//! total    36 + 16 n bytes (84 for n = 3)
+//! 36 + 16n 16    [u8; 16]  only when authenticated: keyed BLAKE3 of bytes 0 .. 36 + 16n,
+//!                          truncated to 16 bytes
+//! total    36 + 16 n bytes (84 for n = 3), 100 when authenticated
 //! ```
 //!
 //! Guarantees: [`decode`] never panics on any input; it returns a typed [`DecodeError`] for a
@@ -34,8 +36,35 @@ pub const VERSION: u16 = 1;
 pub const MAX_JOINTS: usize = 8;
 /// Bytes before the joint values.
 pub const HEADER_LEN: usize = 36;
+/// Length of the authentication tag.
+pub const TAG_LEN: usize = 16;
+/// Flag bit 0: the datagram carries a [`TAG_LEN`]-byte tag after the joint values.
+pub const FLAG_AUTH: u32 = 1;
 /// Largest datagram of this protocol (with room for a trailing authentication tag).
 pub const MAX_DATAGRAM: usize = HEADER_LEN + 16 * MAX_JOINTS + 32;
+
+/// A 32-byte pre-shared key for the keyed BLAKE3 tag. `Debug` does not show it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Key([u8; 32]);
+
+impl Key {
+    pub fn new(bytes: [u8; 32]) -> Key {
+        Key(bytes)
+    }
+
+    fn tag(&self, data: &[u8]) -> [u8; TAG_LEN] {
+        let full = blake3::keyed_hash(&self.0, data);
+        let mut t = [0u8; TAG_LEN];
+        t.copy_from_slice(&full.as_bytes()[..TAG_LEN]);
+        t
+    }
+}
+
+impl std::fmt::Debug for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Key(<32 bytes, not shown>)")
+    }
+}
 
 /// Which side sent the state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -132,6 +161,10 @@ pub enum DecodeError {
     BadFlags { found: u32 },
     #[error("non-finite {field}[{index}]")]
     NonFinite { field: &'static str, index: usize },
+    #[error("datagram is not authenticated, and a key is configured")]
+    Unauthenticated,
+    #[error("authentication tag does not match (wrong key or altered datagram)")]
+    BadTag,
 }
 
 impl DecodeError {
@@ -145,6 +178,8 @@ impl DecodeError {
             DecodeError::BadJointCount { .. } => "joint_count",
             DecodeError::BadFlags { .. } => "flags",
             DecodeError::NonFinite { .. } => "non_finite",
+            DecodeError::Unauthenticated => "unauthenticated",
+            DecodeError::BadTag => "bad_tag",
         }
     }
 }
@@ -207,7 +242,39 @@ fn put<T: Encode>(value: &T, buf: &mut [u8], at: usize) -> usize {
     }
 }
 
-/// Decode and check a datagram.
+/// Encode with [`FLAG_AUTH`] set and the keyed tag appended; returns the length written.
+pub fn encode_authenticated(msg: &StateMessage, key: &Key, buf: &mut [u8]) -> Result<usize, EncodeError> {
+    let body = msg.encoded_len();
+    let needed = body + TAG_LEN;
+    if buf.len() < needed {
+        return Err(EncodeError { len: buf.len(), needed });
+    }
+    let mut m = *msg;
+    m.flags |= FLAG_AUTH;
+    encode(&m, buf)?;
+    let tag = key.tag(&buf[..body]);
+    buf[body..needed].copy_from_slice(&tag);
+    Ok(needed)
+}
+
+/// Decode a datagram that must carry a valid tag under `key` (checked in constant time before
+/// anything else of the datagram is trusted).
+pub fn decode_authenticated(bytes: &[u8], key: &Key) -> Result<StateMessage, DecodeError> {
+    let msg = decode(bytes)?;
+    if msg.flags & FLAG_AUTH == 0 {
+        return Err(DecodeError::Unauthenticated);
+    }
+    let body = bytes.len() - TAG_LEN;
+    let want = key.tag(&bytes[..body]);
+    let diff = want.iter().zip(&bytes[body..]).fold(0u8, |acc, (a, b)| acc | (a ^ b));
+    if diff != 0 {
+        return Err(DecodeError::BadTag);
+    }
+    Ok(msg)
+}
+
+/// Decode and check a datagram. An authenticated datagram is accepted with its tag *unchecked*
+/// (for a receiver without a key); use [`decode_authenticated`] to require and check it.
 pub fn decode(bytes: &[u8]) -> Result<StateMessage, DecodeError> {
     if bytes.len() < HEADER_LEN {
         return Err(DecodeError::TooShort { len: bytes.len() });
@@ -224,12 +291,13 @@ pub fn decode(bytes: &[u8]) -> Result<StateMessage, DecodeError> {
     if n == 0 || n > MAX_JOINTS {
         return Err(DecodeError::BadJointCount { found: header.joints });
     }
-    let expected = encoded_len(n);
+    if header.flags & !FLAG_AUTH != 0 {
+        return Err(DecodeError::BadFlags { found: header.flags });
+    }
+    let tag = if header.flags & FLAG_AUTH != 0 { TAG_LEN } else { 0 };
+    let expected = encoded_len(n) + tag;
     if bytes.len() != expected {
         return Err(DecodeError::BadLength { len: bytes.len(), expected });
-    }
-    if header.flags != 0 {
-        return Err(DecodeError::BadFlags { found: header.flags });
     }
     let mut q = [0.0; MAX_JOINTS];
     let mut qd = [0.0; MAX_JOINTS];
@@ -346,8 +414,11 @@ mod tests {
         assert_eq!(decode(&GOLDEN[..83]), Err(DecodeError::BadLength { len: 83, expected: 84 }));
         assert_eq!(decode(&GOLDEN[..10]), Err(DecodeError::TooShort { len: 10 }));
         let mut b = GOLDEN;
+        b[32] = 2;
+        assert_eq!(decode(&b), Err(DecodeError::BadFlags { found: 2 }));
+        let mut b = GOLDEN;
         b[32] = 1;
-        assert_eq!(decode(&b), Err(DecodeError::BadFlags { found: 1 }));
+        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 84, expected: 100 }));
         let mut b = GOLDEN;
         b[36 + 8 * 4..36 + 8 * 5].copy_from_slice(&f64::NAN.to_le_bytes());
         assert_eq!(decode(&b), Err(DecodeError::NonFinite { field: "qd", index: 1 }));
@@ -365,6 +436,47 @@ mod tests {
         let mut b = GOLDEN;
         b[1] = 0;
         assert_eq!(peek_header(&b), None);
+    }
+
+    /// The authenticated golden vector of PROTOCOL.md: the same message with flag bit 0 set,
+    /// under the key 00 01 02 .. 1f. (Cross-checked with the Python `blake3` package:
+    /// `blake3.blake3(body, key=bytes(range(32))).digest()[:16]`.)
+    const GOLDEN_AUTH_TAG: [u8; TAG_LEN] =
+        [0xa4, 0x01, 0x74, 0xd0, 0xc8, 0x05, 0x0e, 0x0b, 0x8f, 0x4c, 0x0b, 0xae, 0xd5, 0x1f, 0x94, 0xfc];
+
+    fn golden_key() -> Key {
+        Key::new(std::array::from_fn(|i| i as u8))
+    }
+
+    #[test]
+    fn authenticated_golden_vector() {
+        let mut buf = [0u8; MAX_DATAGRAM];
+        let n = encode_authenticated(&golden_message(), &golden_key(), &mut buf).expect("fits");
+        assert_eq!(n, 100);
+        let mut body = GOLDEN;
+        body[32] = 1;
+        assert_eq!(&buf[..84], &body[..]);
+        assert_eq!(&buf[84..100], &GOLDEN_AUTH_TAG[..], "tag {:02x?}", &buf[84..100]);
+        let m = decode_authenticated(&buf[..n], &golden_key()).expect("valid");
+        assert_eq!((m.sequence, m.q()), (42, &[0.1, -0.5, 1.0][..]));
+    }
+
+    #[test]
+    fn authentication_rejects_wrong_key_alteration_and_plain() {
+        let mut buf = [0u8; MAX_DATAGRAM];
+        let n = encode_authenticated(&golden_message(), &golden_key(), &mut buf).expect("fits");
+        let other = Key::new([7; 32]);
+        assert_eq!(decode_authenticated(&buf[..n], &other), Err(DecodeError::BadTag));
+        for i in [0usize, 8, 16, 24, 40, 83, 84, 99] {
+            let mut b = buf;
+            b[i] ^= 0x01;
+            let r = decode_authenticated(&b[..n], &golden_key());
+            assert!(r.is_err(), "flipping byte {i} was accepted");
+        }
+        assert_eq!(decode_authenticated(&GOLDEN, &golden_key()), Err(DecodeError::Unauthenticated));
+        // A keyless receiver still reads it.
+        assert!(decode(&buf[..n]).is_ok());
+        assert_eq!(format!("{:?}", golden_key()), "Key(<32 bytes, not shown>)");
     }
 
     #[test]
@@ -392,6 +504,28 @@ mod tests {
                 let mut buf = [0u8; MAX_DATAGRAM];
                 let n = encode(&m, &mut buf).expect("fits");
                 proptest::prop_assert_eq!(&buf[..n], &bytes[..]);
+            }
+        }
+
+        /// Single-byte corruptions of a valid datagram (which reach the deeper checks that random
+        /// bytes rarely pass) never panic, and are either rejected or decode to a valid message.
+        #[test]
+        fn decoder_total_on_mutated_golden(pos in 0usize..100, val in proptest::prelude::any::<u8>(), cut in 0usize..=100) {
+            let mut buf = [0u8; MAX_DATAGRAM];
+            let n = encode_authenticated(&golden_message(), &golden_key(), &mut buf).expect("fits");
+            buf[pos % n] = val;
+            let len = cut.min(n);
+            if let Ok(m) = decode(&buf[..len]) {
+                proptest::prop_assert!(m.q().iter().chain(m.qd()).all(|x| x.is_finite()));
+            }
+            let r = decode_authenticated(&buf[..len], &golden_key());
+            if val != 0 && len == n && buf[pos % n] != 0 {
+                // Any real change to an authenticated datagram must be caught.
+                let mut original = [0u8; MAX_DATAGRAM];
+                encode_authenticated(&golden_message(), &golden_key(), &mut original).expect("fits");
+                if original[pos % n] != val {
+                    proptest::prop_assert!(r.is_err());
+                }
             }
         }
 

@@ -1,0 +1,299 @@
+//! The link watchdog: on the time since the last fresh remote sample, `tracking`, then `hold`
+//! (keep the last remote sample), then `safe` (damping only through the saturation, filter and
+//! estimates frozen), and back through `recovering` (filter reset, torque ramp from the safe
+//! torque to the controller's over `recover_ms`) when fresh samples return.
+//!
+//! Pure and clocked by tick indices, so it is unit-tested without sockets; it allocates nothing.
+
+use serde::Serialize;
+
+/// The link state of a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LinkState {
+    Tracking = 0,
+    Hold = 1,
+    Safe = 2,
+    Recovering = 3,
+}
+
+impl LinkState {
+    pub const ALL: [LinkState; 4] = [LinkState::Tracking, LinkState::Hold, LinkState::Safe, LinkState::Recovering];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LinkState::Tracking => "tracking",
+            LinkState::Hold => "hold",
+            LinkState::Safe => "safe",
+            LinkState::Recovering => "recovering",
+        }
+    }
+}
+
+/// What the tick should do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Run the controller on the (possibly held) remote sample.
+    Control,
+    /// Damping only; the controller's state is left untouched.
+    Safe,
+    /// Reset the controller's filter and estimates, then blend (alpha 0).
+    ResetAndBlend(f64),
+    /// Blend controller torque with the safe torque: `alpha` of the controller's.
+    Blend(f64),
+}
+
+/// A state change, for the log and the summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Transition {
+    pub tick: u64,
+    pub from: LinkState,
+    pub to: LinkState,
+}
+
+/// Thresholds in ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Thresholds {
+    pub hold_after: u64,
+    pub safe_after: u64,
+    pub recover: u64,
+    pub startup_grace: u64,
+}
+
+impl Thresholds {
+    /// From milliseconds at a tick period.
+    pub fn from_ms(hold_ms: f64, safe_ms: f64, recover_ms: f64, grace_ms: f64, period_s: f64) -> Self {
+        let ticks = |ms: f64| (ms * 1e-3 / period_s).round().max(0.0) as u64;
+        Thresholds {
+            hold_after: ticks(hold_ms),
+            safe_after: ticks(safe_ms),
+            recover: ticks(recover_ms),
+            startup_grace: ticks(grace_ms),
+        }
+    }
+}
+
+/// Most transitions kept for the summary (the count of all is kept apart).
+pub const KEPT_TRANSITIONS: usize = 64;
+
+/// The watchdog.
+#[derive(Debug, Clone)]
+pub struct Watchdog {
+    th: Thresholds,
+    state: LinkState,
+    last_fresh: Option<u64>,
+    recover_started: u64,
+    ticks_in: [u64; 4],
+    entries: [u64; 4],
+    kept: [Option<Transition>; KEPT_TRANSITIONS],
+    transitions: u64,
+}
+
+impl Watchdog {
+    pub fn new(th: Thresholds) -> Self {
+        Watchdog {
+            th,
+            state: LinkState::Tracking,
+            last_fresh: None,
+            recover_started: 0,
+            ticks_in: [0; 4],
+            entries: [1, 0, 0, 0],
+            kept: [None; KEPT_TRANSITIONS],
+            transitions: 0,
+        }
+    }
+
+    pub fn state(&self) -> LinkState {
+        self.state
+    }
+
+    fn go(&mut self, tick: u64, to: LinkState) -> Option<Transition> {
+        let t = Transition { tick, from: self.state, to };
+        self.state = to;
+        self.entries[to as usize] += 1;
+        if (self.transitions as usize) < KEPT_TRANSITIONS {
+            self.kept[self.transitions as usize] = Some(t);
+        }
+        self.transitions += 1;
+        Some(t)
+    }
+
+    /// Advance to tick `tick`, told whether a fresh remote sample arrived in it. Returns the
+    /// action for this tick and the transition made, if any.
+    pub fn step(&mut self, tick: u64, fresh: bool) -> (Action, Option<Transition>) {
+        if fresh {
+            self.last_fresh = Some(tick);
+        }
+        // Ticks without a fresh sample. Before the first one: none during the grace period,
+        // straight to safe after it.
+        let silent = match self.last_fresh {
+            Some(t) => tick - t,
+            None if tick < self.th.startup_grace => 0,
+            None => self.th.safe_after + 1,
+        };
+        let mut change = None;
+        let action = match self.state {
+            LinkState::Tracking | LinkState::Recovering if silent > self.th.safe_after => {
+                change = self.go(tick, LinkState::Safe);
+                Action::Safe
+            }
+            LinkState::Tracking | LinkState::Recovering if silent > self.th.hold_after => {
+                change = self.go(tick, LinkState::Hold);
+                Action::Control
+            }
+            LinkState::Tracking => Action::Control,
+            LinkState::Recovering => {
+                let done = tick - self.recover_started;
+                if done >= self.th.recover {
+                    change = self.go(tick, LinkState::Tracking);
+                    Action::Control
+                } else {
+                    Action::Blend(done as f64 / self.th.recover.max(1) as f64)
+                }
+            }
+            LinkState::Hold if silent > self.th.safe_after => {
+                change = self.go(tick, LinkState::Safe);
+                Action::Safe
+            }
+            LinkState::Hold if fresh => {
+                change = self.go(tick, LinkState::Tracking);
+                Action::Control
+            }
+            LinkState::Hold => Action::Control,
+            LinkState::Safe if fresh => {
+                self.recover_started = tick;
+                change = self.go(tick, LinkState::Recovering);
+                if self.th.recover == 0 {
+                    self.go(tick, LinkState::Tracking);
+                }
+                Action::ResetAndBlend(0.0)
+            }
+            LinkState::Safe => Action::Safe,
+        };
+        self.ticks_in[self.state as usize] += 1;
+        (action, change)
+    }
+
+    /// Counts and time per state and the first transitions, for `summary.json`.
+    pub fn summary(&self, period_s: f64) -> serde_json::Value {
+        let mut states = serde_json::Map::new();
+        for s in LinkState::ALL {
+            states.insert(
+                s.as_str().into(),
+                serde_json::json!({
+                    "ticks": self.ticks_in[s as usize],
+                    "seconds": self.ticks_in[s as usize] as f64 * period_s,
+                    "entries": self.entries[s as usize],
+                }),
+            );
+        }
+        let kept: Vec<serde_json::Value> = self
+            .kept
+            .iter()
+            .flatten()
+            .map(|t| {
+                serde_json::json!({"tick": t.tick, "t_s": t.tick as f64 * period_s, "from": t.from.as_str(), "to": t.to.as_str()})
+            })
+            .collect();
+        serde_json::json!({ "states": states, "transitions": self.transitions, "first_transitions": kept })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn th() -> Thresholds {
+        Thresholds::from_ms(50.0, 200.0, 100.0, 1000.0, 0.002)
+    }
+
+    #[test]
+    fn thresholds_in_ticks() {
+        assert_eq!(th(), Thresholds { hold_after: 25, safe_after: 100, recover: 50, startup_grace: 500 });
+    }
+
+    #[test]
+    fn tracking_hold_safe_recovering_tracking() {
+        let mut w = Watchdog::new(th());
+        let mut states = Vec::new();
+        for k in 0..1000u64 {
+            // Samples every tick except ticks 100..300 (a 400 ms outage).
+            let fresh = !(100..300).contains(&k);
+            let (action, change) = w.step(k, fresh);
+            if let Some(c) = change {
+                states.push((c.tick, c.to));
+            }
+            match w.state() {
+                LinkState::Safe => assert_eq!(action, Action::Safe),
+                LinkState::Recovering => assert!(matches!(action, Action::Blend(_) | Action::ResetAndBlend(_))),
+                _ => assert_eq!(action, Action::Control),
+            }
+        }
+        // Last fresh at 99: hold when silent > 25 (tick 125), safe when > 100 (tick 200),
+        // recovering at the first fresh sample (300), tracking after 50 ticks (350).
+        assert_eq!(
+            states,
+            vec![
+                (125, LinkState::Hold),
+                (200, LinkState::Safe),
+                (300, LinkState::Recovering),
+                (350, LinkState::Tracking)
+            ]
+        );
+        let s = w.summary(0.002);
+        assert_eq!(s["states"]["safe"]["ticks"], 100);
+        assert_eq!(s["states"]["hold"]["ticks"], 75);
+        assert_eq!(s["transitions"], 4);
+    }
+
+    #[test]
+    fn a_short_gap_only_holds() {
+        let mut w = Watchdog::new(th());
+        let mut to = Vec::new();
+        for k in 0..400u64 {
+            let (_, c) = w.step(k, !(100..150).contains(&k));
+            to.extend(c.map(|c| c.to));
+        }
+        assert_eq!(to, vec![LinkState::Hold, LinkState::Tracking]);
+    }
+
+    #[test]
+    fn the_ramp_rises_from_zero_to_one() {
+        let mut w = Watchdog::new(th());
+        for k in 0..601u64 {
+            w.step(k, k >= 600);
+        }
+        // Silent from the start: safe after the grace period, recovering at the first sample.
+        assert_eq!(w.state(), LinkState::Recovering);
+        let mut last = 0.0;
+        for k in 601..700u64 {
+            match w.step(k, true).0 {
+                Action::Blend(a) => {
+                    assert!(a >= last && a <= 1.0);
+                    last = a;
+                }
+                Action::Control => break,
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+        assert_eq!(w.state(), LinkState::Tracking);
+    }
+
+    #[test]
+    fn startup_grace_before_the_first_sample() {
+        let mut w = Watchdog::new(th());
+        for k in 0..500 {
+            w.step(k, false);
+        }
+        assert_eq!(w.state(), LinkState::Tracking);
+        let mut first_safe = None;
+        for k in 500..700 {
+            if let (_, Some(c)) = w.step(k, false) {
+                if c.to == LinkState::Safe {
+                    first_safe = Some(k);
+                }
+            }
+        }
+        assert_eq!(first_safe, Some(500));
+    }
+}
