@@ -168,3 +168,52 @@ pub fn simulate(scenario: &Path, duration: f64, out: &Path) -> serde_json::Value
     assert!(status.success(), "teleop sim failed");
     read_json(&out.join("summary.json"))
 }
+
+pub const MASTER: &str = env!("CARGO_BIN_EXE_master");
+pub const SLAVE: &str = env!("CARGO_BIN_EXE_slave");
+pub const PROXY: &str = env!("CARGO_BIN_EXE_delay-proxy");
+
+/// Addresses of one three-process run.
+#[derive(Debug, Clone, Copy)]
+pub struct Ports {
+    pub master: SocketAddr,
+    pub slave: SocketAddr,
+    pub proxy_m: SocketAddr,
+    pub proxy_s: SocketAddr,
+}
+
+impl Ports {
+    pub fn free() -> Ports {
+        let a = free_addrs(4);
+        Ports { master: a[0], slave: a[1], proxy_m: a[2], proxy_s: a[3] }
+    }
+}
+
+/// Start the proxy for `ports` (extra flags appended).
+pub fn spawn_proxy(
+    scenario: &Path,
+    ports: &Ports,
+    out: &Path,
+    start_ms: Option<u64>,
+    extra: &[&str],
+    log: &str,
+) -> Proc {
+    let mut a = vec![
+        scenario.display().to_string(),
+        "--listen-master".into(),
+        ports.proxy_m.to_string(),
+        "--listen-slave".into(),
+        ports.proxy_s.to_string(),
+        "--master".into(),
+        ports.master.to_string(),
+        "--slave".into(),
+        ports.slave.to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    if let Some(s) = start_ms {
+        a.extend(["--start-at-unix-ms".into(), s.to_string()]);
+    }
+    a.extend(extra.iter().map(|s| s.to_string()));
+    Proc::spawn("delay-proxy", PROXY, &a, &out.with_file_name(log))
+}
