@@ -427,6 +427,19 @@ fn bad_node_configuration_exits_2_with_a_message() {
     set_mode(&short_key, 0o600);
     let bad_toml = dir.path().join("bad.toml");
     std::fs::write(&bad_toml, "name = [").expect("toml");
+    // Scenario files with one bad value each, from the shipped comparison.toml.
+    let shipped = std::fs::read_to_string(config("comparison.toml")).expect("read");
+    let variant = |name: &str, from: &str, to: &str| -> String {
+        assert!(shipped.contains(from), "{from:?} not in comparison.toml");
+        let path = dir.path().join(name);
+        std::fs::write(&path, shipped.replacen(from, to, 1)).expect("write");
+        path.display().to_string()
+    };
+    let nan_gain = variant("nan.toml", "k2 = 10.0", "k2 = nan");
+    let negative = variant("negative.toml", "p1 = 23.7", "p1 = -1.0");
+    let wrong_type = variant("type.toml", "duration_s = 20.0", "duration_s = \"long\"");
+    let unknown = variant("unknown.toml", "substeps = 4", "substeps = 4\nsubstep_count = 4");
+    let bad_rate = variant("rate.toml", "rate_hz = 500.0", "rate_hz = 300.0");
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
             vec![
@@ -554,5 +567,38 @@ fn bad_node_configuration_exits_2_with_a_message() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: exit {:?}\n{stderr}", o.status.code());
         assert!(stderr.contains(want), "{args:?}: stderr does not mention {want:?}:\n{stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: panic\n{stderr}");
+        assert_eq!(
+            stderr.lines().filter(|l| l.contains("error")).count(),
+            1,
+            "{args:?}: one message expected:\n{stderr}"
+        );
+    }
+    // The proxy too.
+    for (args, want) in [
+        (vec!["--delay-m2s", "sin2:0.6"], "--delay-m2s"),
+        (vec!["--loss-pct", "120"], "--loss-pct"),
+        (vec!["--master", "127.0.0.1:0"], "--master"),
+    ] {
+        let mut a: Vec<String> = [
+            "--listen-master",
+            "127.0.0.1:0",
+            "--listen-slave",
+            "127.0.0.1:0",
+            "--slave",
+            "127.0.0.1:9",
+            "--out",
+            &out,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        if !args.contains(&"--master") {
+            a.extend(["--master".to_string(), "127.0.0.1:8".to_string()]);
+        }
+        a.extend(args.iter().map(|s| s.to_string()));
+        let o = std::process::Command::new(PROXY).args(&a).output().expect("run proxy");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: exit {:?}\n{stderr}", o.status.code());
+        assert!(stderr.contains(want), "{a:?}: {stderr}");
     }
 }
