@@ -2,8 +2,6 @@
 //! options, install SIGINT/SIGTERM handlers, run the node, map errors to exit codes.
 
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use clap::Parser;
 use teleop_node::cli::NodeArgs;
@@ -12,13 +10,7 @@ use teleop_node::Role;
 
 pub fn node_main(role: Role) -> ExitCode {
     let args = NodeArgs::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    teleop_node::cli::init_logging();
     let name = role.as_str();
     let opts = match args.into_options(role) {
         Ok(o) => o,
@@ -27,13 +19,13 @@ pub fn node_main(role: Role) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
+    let stop = match teleop_node::cli::stop_on_signals() {
+        Ok(s) => s,
+        Err(e) => {
             eprintln!("{name}: error: cannot install a signal handler: {e}");
             return ExitCode::from(1);
         }
-    }
+    };
     let out = opts.out_dir.clone();
     match teleop_node::run(opts, stop) {
         Ok(summary) => {

@@ -231,28 +231,13 @@ fn random_forged_and_replayed_datagrams_are_rejected() {
         })
     };
     let duration = 6.0;
-    let start = start_in(600);
-    let mut proxy = spawn_proxy(&scenario, &ports, &out.join("proxy"), Some(start), &[], "proxy.log");
-    let mut slave = Proc::spawn(
-        "slave",
-        SLAVE,
-        &node_args(
-            &scenario,
-            ports.slave,
-            ports.proxy_s,
-            &out.join("slave"),
-            duration,
-            start,
-            1,
-            &["--key-file", &key],
-        ),
-        &out.join("slave.log"),
-    );
-    let mut master = Proc::spawn(
-        "master",
-        MASTER,
-        &node_args(&scenario, ports.master, relay_addr, &out.join("master"), duration, start, 0, &["--key-file", &key]),
-        &out.join("master.log"),
+    let key_flags = ["--key-file", key.as_str()];
+    let mut trio = Trio::start(
+        &scenario,
+        out,
+        duration,
+        ports,
+        TrioOptions { node_flags: &key_flags, master_peer: Some(relay_addr), ..Default::default() },
     );
     // From a socket of the test: random bytes, then forged and replayed copies of real datagrams.
     std::thread::sleep(Duration::from_millis(600 + 1500));
@@ -285,13 +270,9 @@ fn random_forged_and_replayed_datagrams_are_rejected() {
         std::thread::sleep(Duration::from_micros(500));
     }
     assert!(began.elapsed() < Duration::from_secs(3), "the attack took too long for the run");
-    ok_exit(&mut master, 20);
-    ok_exit(&mut slave, 20);
+    trio.finish();
     stop.store(true, Ordering::Relaxed);
     relay_thread.join().expect("relay");
-    std::thread::sleep(Duration::from_millis(300));
-    proxy.signal(libc::SIGTERM);
-    ok_exit(&mut proxy, 10);
     let ss = read_json(&out.join("slave/summary.json"));
     report("(d) 10 000 random + 500 forged + 500 replayed", "slave", &ss);
     let p = &ss["packets"];
@@ -561,6 +542,17 @@ fn bad_node_configuration_exits_2_with_a_message() {
             "bad.toml",
         ),
     ];
+    let mut cases = cases;
+    for (file, want) in [
+        (&nan_gain, "paper.master.k2"),
+        (&negative, "paper.master.p1"),
+        (&wrong_type, "duration_s"),
+        (&unknown, "substep_count"),
+        (&bad_rate, "whole number of microseconds"),
+    ] {
+        let args = [file.as_str(), "--bind", "127.0.0.1:0", "--peer", "127.0.0.1:5", "--out", out.as_str()];
+        cases.push((args.iter().map(|s| s.to_string()).collect(), want));
+    }
     for (args, want) in cases {
         let o = std::process::Command::new(MASTER).args(&args).output().expect("run master");
         let stderr = String::from_utf8_lossy(&o.stderr);

@@ -8,10 +8,6 @@ use std::time::Duration;
 
 use netutil::*;
 
-const MASTER: &str = env!("CARGO_BIN_EXE_master");
-const SLAVE: &str = env!("CARGO_BIN_EXE_slave");
-const PROXY: &str = env!("CARGO_BIN_EXE_delay-proxy");
-
 /// The `comparison` scenario for 10 s through the delay proxy with the paper's delays.
 #[test]
 fn comparison_through_the_delay_proxy_matches_the_simulation() {
@@ -20,45 +16,7 @@ fn comparison_through_the_delay_proxy_matches_the_simulation() {
     let out = dir.path();
     let scenario = config("comparison.toml");
     let duration = 10.0;
-    let [m, s, pm, ps] = free_addrs(4)[..] else { unreachable!() };
-    let start = start_in(800);
-    let mut proxy = Proc::spawn(
-        "delay-proxy",
-        PROXY,
-        &[
-            scenario.display().to_string(),
-            "--listen-master".into(),
-            pm.to_string(),
-            "--listen-slave".into(),
-            ps.to_string(),
-            "--master".into(),
-            m.to_string(),
-            "--slave".into(),
-            s.to_string(),
-            "--out".into(),
-            out.join("proxy").display().to_string(),
-            "--start-at-unix-ms".into(),
-            start.to_string(),
-        ],
-        &out.join("proxy.log"),
-    );
-    let mut slave = Proc::spawn(
-        "slave",
-        SLAVE,
-        &node_args(&scenario, s, ps, &out.join("slave"), duration, start, 1, &[]),
-        &out.join("slave.log"),
-    );
-    let mut master = Proc::spawn(
-        "master",
-        MASTER,
-        &node_args(&scenario, m, pm, &out.join("master"), duration, start, 0, &[]),
-        &out.join("master.log"),
-    );
-    assert_eq!(master.wait(Duration::from_secs(30)), Some(0), "master log:\n{}", master.log_text());
-    assert_eq!(slave.wait(Duration::from_secs(30)), Some(0), "slave log:\n{}", slave.log_text());
-    std::thread::sleep(Duration::from_millis(700));
-    proxy.signal(libc::SIGTERM);
-    assert_eq!(proxy.wait(Duration::from_secs(10)), Some(0), "proxy log:\n{}", proxy.log_text());
+    Trio::start(&scenario, out, duration, Ports::free(), TrioOptions::default()).finish();
 
     let ms = read_json(&out.join("master/summary.json"));
     let ss = read_json(&out.join("slave/summary.json"));

@@ -2,8 +2,6 @@
 //! seeded impairments. See `delay-proxy --help` and the README.
 
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 use clap::Parser;
 use teleop_proxy::cli::ProxyArgs;
@@ -11,13 +9,7 @@ use teleop_proxy::ProxyError;
 
 fn main() -> ExitCode {
     let args = ProxyArgs::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    teleop_node::cli::init_logging();
     let opts = match args.into_options() {
         Ok(o) => o,
         Err(e) => {
@@ -25,13 +17,13 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        if let Err(e) = signal_hook::flag::register(sig, stop.clone()) {
+    let stop = match teleop_node::cli::stop_on_signals() {
+        Ok(s) => s,
+        Err(e) => {
             eprintln!("delay-proxy: error: cannot install a signal handler: {e}");
             return ExitCode::from(1);
         }
-    }
+    };
     tracing::info!(
         listen_master = %opts.listen_master,
         listen_slave = %opts.listen_slave,

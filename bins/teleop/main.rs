@@ -319,12 +319,13 @@ fn report(dir: &Path) -> Result<String, Failure> {
                     format!("{f:.4}")
                 }
             }
+            serde_json::Value::String(s) => s.clone(),
             other => other.to_string(),
         }
     };
     let _ = writeln!(t, "run {}", dir.display());
     let _ = writeln!(t, "{:<34} {:>26} {:>26}", "", "master", "slave");
-    let rows: [(&str, &[&str], &[&str]); 13] = [
+    let rows: [(&str, &[&str], &[&str]); 15] = [
         ("ticks", &["ticks"], &["ticks"]),
         ("overruns (deadlines skipped)", &["overruns"], &["overruns"]),
         ("tick lateness p50 (us)", &["tick_lateness_us", "p50"], &["tick_lateness_us", "p50"]),
@@ -335,7 +336,9 @@ fn report(dir: &Path) -> Result<String, Failure> {
         ("packets received", &["packets", "received"], &["packets", "received"]),
         ("packets lost / duplicate", &["packets", "lost"], &["packets", "lost"]),
         ("packets rejected", &["packets", "rejected"], &["packets", "rejected"]),
-        ("success rate, last 100", &["success_rate_last_100"], &["success_rate_last_100"]),
+        ("success rate, last 100 seq", &["success_rate_last_100"], &["success_rate_last_100"]),
+        ("link state at the end", &["final_link_state"], &["final_link_state"]),
+        ("time in safe state (s)", &["link", "states", "safe", "seconds"], &["link", "states", "safe", "seconds"]),
         ("RMS tracking error (rad)", &["rms_error_master_rad"], &["rms_error_slave_rad"]),
         ("max |tau| (Nm)", &["max_abs_torque_nm"], &["max_abs_torque_nm"]),
     ];

@@ -217,3 +217,48 @@ pub fn spawn_proxy(
     a.extend(extra.iter().map(|s| s.to_string()));
     Proc::spawn("delay-proxy", PROXY, &a, &out.with_file_name(log))
 }
+
+/// A proxy, a slave and a master started together with a shared t = 0.
+pub struct Trio {
+    pub ports: Ports,
+    pub proxy: Proc,
+    pub slave: Proc,
+    pub master: Proc,
+}
+
+/// How to start a [`Trio`].
+#[derive(Default)]
+pub struct TrioOptions<'a> {
+    pub proxy_flags: &'a [&'a str],
+    pub node_flags: &'a [&'a str],
+    /// Where the master sends instead of the proxy (a relay of the test).
+    pub master_peer: Option<SocketAddr>,
+}
+
+impl Trio {
+    /// Start all three in `out` (`proxy/`, `slave/`, `master/`), t = 0 in 600 ms.
+    pub fn start(scenario: &Path, out: &Path, duration: f64, ports: Ports, opts: TrioOptions) -> Trio {
+        let start = start_in(600);
+        let proxy = spawn_proxy(scenario, &ports, &out.join("proxy"), Some(start), opts.proxy_flags, "proxy.log");
+        let node = |name, exe, bind, peer, dir: &str, cpu| {
+            let args = node_args(scenario, bind, peer, &out.join(dir), duration, start, cpu, opts.node_flags);
+            Proc::spawn(name, exe, &args, &out.join(format!("{dir}.log")))
+        };
+        let slave = node("slave", SLAVE, ports.slave, ports.proxy_s, "slave", 1);
+        let master = node("master", MASTER, ports.master, opts.master_peer.unwrap_or(ports.proxy_m), "master", 0);
+        Trio { ports, proxy, slave, master }
+    }
+
+    /// Wait for both nodes to exit 0, let the proxy release what it holds, stop it (exit 0).
+    pub fn finish(&mut self) {
+        // (A proxy that was replaced mid-test is the one stopped here.)
+        for p in [&mut self.master, &mut self.slave] {
+            let code = p.wait(Duration::from_secs(30));
+            assert_eq!(code, Some(0), "{} exited with {code:?}; log:\n{}", p.name, p.log_text());
+        }
+        std::thread::sleep(Duration::from_millis(700));
+        self.proxy.signal(libc::SIGTERM);
+        let code = self.proxy.wait(Duration::from_secs(10));
+        assert_eq!(code, Some(0), "proxy exited with {code:?}; log:\n{}", self.proxy.log_text());
+    }
+}

@@ -82,7 +82,9 @@ impl SequenceTracker {
         c
     }
 
-    /// Share of the last 100 sequence numbers (up to the newest) that arrived; 0 before any.
+    /// Share of the last 100 sequence numbers up to the newest *received* that arrived (the loss
+    /// rate of the stream as it stands; an outage that is still going on shows in the watchdog's
+    /// state, not here); 0 before any.
     pub fn success_rate_last_100(&self) -> f64 {
         let Some(first) = self.first else { return 0.0 };
         let span = (self.highest - first + 1).min(100);

@@ -88,17 +88,7 @@ fn write_rows(file: File, header: Vec<String>, rx: Receiver<Row>) -> std::io::Re
     let mut n = 0u64;
     let mut unflushed = 0u32;
     for row in rx.iter() {
-        for (i, x) in row.values().iter().enumerate() {
-            if i > 0 {
-                w.write_all(b",")?;
-            }
-            if x.is_finite() {
-                w.write_all(buf.format_finite(*x).as_bytes())?;
-            } else {
-                w.write_all(b"NaN")?;
-            }
-        }
-        w.write_all(b"\n")?;
+        teleop_sim::output::write_csv_row(&mut w, row.values(), &mut buf)?;
         n += 1;
         unflushed += 1;
         // Keep what is recorded on disk (within ~0.1 s) even if the process is killed later.

@@ -11,19 +11,24 @@ pub fn write_csv(path: &Path, header: &[String], rows: &[f64]) -> std::io::Resul
     writeln!(w, "{}", header.join(","))?;
     let mut buf = ryu::Buffer::new();
     for row in rows.chunks(header.len().max(1)) {
-        for (i, x) in row.iter().enumerate() {
-            if i > 0 {
-                w.write_all(b",")?;
-            }
-            if x.is_finite() {
-                w.write_all(buf.format_finite(*x).as_bytes())?;
-            } else {
-                w.write_all(b"NaN")?;
-            }
-        }
-        w.write_all(b"\n")?;
+        write_csv_row(&mut w, row, &mut buf)?;
     }
     w.flush()
+}
+
+/// One CSV line of numbers: shortest round-trip decimal (ryu), `NaN` for non-finite values.
+pub fn write_csv_row(w: &mut impl Write, row: &[f64], buf: &mut ryu::Buffer) -> std::io::Result<()> {
+    for (i, x) in row.iter().enumerate() {
+        if i > 0 {
+            w.write_all(b",")?;
+        }
+        if x.is_finite() {
+            w.write_all(buf.format_finite(*x).as_bytes())?;
+        } else {
+            w.write_all(b"NaN")?;
+        }
+    }
+    w.write_all(b"\n")
 }
 
 /// Write a JSON value, pretty-printed, with a trailing newline.
