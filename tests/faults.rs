@@ -115,20 +115,7 @@ fn slave_stopped_for_300_ms() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = config("free-motion.toml");
-    let [m, s] = free_addrs(2)[..] else { unreachable!() };
-    let start = start_in(400);
-    let mut slave = Proc::spawn(
-        "slave",
-        SLAVE,
-        &node_args(&scenario, s, m, &out.join("slave"), 5.0, start, 1, &[]),
-        &out.join("slave.log"),
-    );
-    let mut master = Proc::spawn(
-        "master",
-        MASTER,
-        &node_args(&scenario, m, s, &out.join("master"), 5.0, start, 0, &[]),
-        &out.join("master.log"),
-    );
+    let (mut master, mut slave) = start_direct(&scenario, out, 5.0, 400);
     std::thread::sleep(Duration::from_millis(400 + 2000));
     slave.signal(libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(300));
@@ -302,20 +289,7 @@ fn sigterm_mid_run_keeps_every_row() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = config("comparison.toml");
-    let [m, s] = free_addrs(2)[..] else { unreachable!() };
-    let start = start_in(300);
-    let mut slave = Proc::spawn(
-        "slave",
-        SLAVE,
-        &node_args(&scenario, s, m, &out.join("slave"), 20.0, start, 1, &[]),
-        &out.join("slave.log"),
-    );
-    let mut master = Proc::spawn(
-        "master",
-        MASTER,
-        &node_args(&scenario, m, s, &out.join("master"), 20.0, start, 0, &[]),
-        &out.join("master.log"),
-    );
+    let (mut master, mut slave) = start_direct(&scenario, out, 20.0, 300);
     std::thread::sleep(Duration::from_millis(300 + 1700));
     master.signal(libc::SIGTERM);
     slave.signal(libc::SIGTERM);
@@ -593,4 +567,39 @@ fn bad_node_configuration_exits_2_with_a_message() {
         assert_eq!(o.status.code(), Some(2), "{a:?}: exit {:?}\n{stderr}", o.status.code());
         assert!(stderr.contains(want), "{a:?}: {stderr}");
     }
+}
+
+/// `--rt enforce` fails with a clear message where SCHED_FIFO and mlockall are not permitted;
+/// `--rt try` (the default) warns and runs. As root the test drops CAP_SYS_NICE and
+/// CAP_IPC_LOCK with `setpriv`; otherwise the process has no such privilege to begin with.
+#[test]
+fn rt_enforce_refuses_without_privileges_and_try_warns() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let run = |mode: &str, out: &str| {
+        let mut cmd = if root {
+            let mut c = std::process::Command::new("setpriv");
+            c.args(["--bounding-set=-sys_nice,-ipc_lock", MASTER]);
+            c
+        } else {
+            std::process::Command::new(MASTER)
+        };
+        let out = dir.path().join(out).display().to_string();
+        let sc = config("comparison.toml").display().to_string();
+        cmd.args([sc.as_str(), "--bind", "127.0.0.1:0", "--peer", "127.0.0.1:5", "--out", out.as_str()]);
+        cmd.args(["--duration", "0.2", "--rt", mode]);
+        cmd.output().expect("run master")
+    };
+    let enforce = run("enforce", "e");
+    let stderr = String::from_utf8_lossy(&enforce.stderr);
+    assert_eq!(enforce.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--rt enforce") && stderr.contains("--rt try"), "{stderr}");
+    let tried = run("try", "t");
+    let stderr = String::from_utf8_lossy(&tried.stderr);
+    assert_eq!(tried.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("real-time setting not applied"), "{stderr}");
+    let summary = read_json(&dir.path().join("t/summary.json"));
+    assert_eq!(summary["rt"]["sched_fifo"], false);
+    assert_eq!(summary["ticks"].as_u64(), Some(100));
 }

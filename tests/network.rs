@@ -79,20 +79,7 @@ fn direct_link_without_proxy_tracks_closely() {
     let out = dir.path();
     let scenario = zero_delay_scenario(out);
     let duration = 4.0;
-    let [m, s] = free_addrs(2)[..] else { unreachable!() };
-    let start = start_in(500);
-    let mut slave = Proc::spawn(
-        "slave",
-        SLAVE,
-        &node_args(&scenario, s, m, &out.join("slave"), duration, start, 1, &[]),
-        &out.join("slave.log"),
-    );
-    let mut master = Proc::spawn(
-        "master",
-        MASTER,
-        &node_args(&scenario, m, s, &out.join("master"), duration, start, 0, &[]),
-        &out.join("master.log"),
-    );
+    let (mut master, mut slave) = start_direct(&scenario, out, duration, 500);
     assert_eq!(master.wait(Duration::from_secs(20)), Some(0), "{}", master.log_text());
     assert_eq!(slave.wait(Duration::from_secs(20)), Some(0), "{}", slave.log_text());
     let ms = read_json(&out.join("master/summary.json"));

@@ -262,3 +262,16 @@ impl Trio {
         assert_eq!(code, Some(0), "proxy exited with {code:?}; log:\n{}", self.proxy.log_text());
     }
 }
+
+/// A master and a slave connected directly (no proxy), t = 0 in `ahead_ms`: `(master, slave)`.
+pub fn start_direct(scenario: &Path, out: &Path, duration: f64, ahead_ms: u64) -> (Proc, Proc) {
+    let [m, s] = free_addrs(2)[..] else { unreachable!("two addresses") };
+    let start = start_in(ahead_ms);
+    let node = |name, exe, bind, peer, cpu| {
+        let args = node_args(scenario, bind, peer, &out.join(name), duration, start, cpu, &[]);
+        Proc::spawn(name, exe, &args, &out.join(format!("{name}.log")))
+    };
+    let slave = node("slave", SLAVE, s, m, 1);
+    let master = node("master", MASTER, m, s, 0);
+    (master, slave)
+}

@@ -367,9 +367,11 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     let (rt_mode, prio, cpu, start_at) = (opts.rt, opts.rt_priority, opts.cpu, opts.start_at);
     let started = Instant::now();
     let cpu_at_start = rt::process_cpu_seconds();
+    let (status_tx, status_rx) = bounded::<RtStatus>(1);
     let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
         move || -> Result<(NodeTick<N, R>, RtStatus, bool), rt::RtError> {
             let status = rt::apply(rt_mode, prio, cpu)?;
+            let _ = status_tx.try_send(status.clone());
             let mut node = node;
             let origin = wait_for_start(start_at);
             let clock = MonotonicClock::starting_at(origin);
@@ -385,14 +387,17 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
             Ok((node, status, stop.load(Ordering::Relaxed)))
         },
     )?;
+    // Report what real-time settings could not be applied now, not after the run.
+    if let Ok(status) = status_rx.recv() {
+        for w in &status.warnings {
+            tracing::warn!(role = role.as_str(), "real-time setting not applied: {w}");
+        }
+    }
     let (node, status, stopped_by_signal) = match tick_thread.join() {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => return Err(NodeError::Rt(e)),
         Err(_) => return Err(NodeError::TickThread),
     };
-    for w in &status.warnings {
-        tracing::warn!(role = role.as_str(), "real-time setting not applied: {w}");
-    }
     let wall = started.elapsed().as_secs_f64();
     let mut summary = node.summary();
     let NodeTick { rows, events, .. } = node;
