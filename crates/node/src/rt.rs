@@ -30,6 +30,9 @@ pub struct RtStatus {
     pub priority: i32,
     pub mlockall: bool,
     pub cpu: Option<usize>,
+    /// `/dev/cpu_dma_latency` held at 0 us for the run (no deep idle states: the PM QoS request
+    /// cyclictest makes too), where permitted.
+    pub cpu_dma_latency_zero: bool,
     /// One line per setting that could not be applied.
     pub warnings: Vec<String>,
 }
@@ -39,11 +42,32 @@ pub struct RtStatus {
 #[error("--rt enforce: {0} (run as root or grant CAP_SYS_NICE and CAP_IPC_LOCK, or use --rt try)")]
 pub struct RtError(pub String);
 
-/// Apply the settings to the calling thread (and `mlockall` to the process).
+/// The open PM QoS request; closing it ends the request, so it is kept for the process's life.
+static DMA_LATENCY: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+
+/// Ask the kernel to keep CPUs out of idle states with an exit latency above 0 us, as cyclictest
+/// does: in a VM this avoids a hypervisor round trip on every wake-up. Not required by `enforce`.
+fn hold_cpu_dma_latency_zero() -> bool {
+    use std::io::Write;
+    if DMA_LATENCY.get().is_some() {
+        return true;
+    }
+    match std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency") {
+        Ok(mut f) => f.write_all(&0i32.to_ne_bytes()).is_ok() && DMA_LATENCY.set(f).is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// Apply the settings to the calling thread (and `mlockall` and the PM QoS request to the
+/// process).
 pub fn apply(mode: RtMode, priority: i32, cpu: Option<usize>) -> Result<RtStatus, RtError> {
     let mut status = RtStatus { priority, cpu: None, ..RtStatus::default() };
     if mode == RtMode::Off {
         return Ok(status);
+    }
+    status.cpu_dma_latency_zero = hold_cpu_dma_latency_zero();
+    if !status.cpu_dma_latency_zero {
+        status.warnings.push("cannot hold /dev/cpu_dma_latency at 0 (deep idle states stay allowed)".into());
     }
     let mut fail = |what: String| -> Result<(), RtError> {
         if mode == RtMode::Enforce {
