@@ -117,90 +117,94 @@ impl<const N: usize> PlantState<N> {
     }
 }
 
-/// The sinusoids of the exogenous input stepped through equally spaced instants by rotation:
-/// `(sin, cos)(a + k d)` from `(sin, cos)(a + (k-1) d)` and `(sin, cos)(d)`. Over the nine
+/// Sinusoids `a_i sin(w_i t + p_i)` stepped through equally spaced instants by rotation:
+/// `(sin, cos)(x + k d)` from `(sin, cos)(x + (k-1) d)` and `(sin, cos)(d)`. Over the nine
 /// instants of a tick the rounding stays within a few ulps of direct evaluation.
 #[derive(Debug, Clone, Copy)]
-struct ExogenousRotor<const N: usize> {
-    kind: RotorKind<N>,
-    /// Current `(sin, cos)` of each sinusoid's phase, and the rotation per step.
-    sc: [(f64, f64); N],
-    sc3: [(f64, f64); 3],
-    rot: [(f64, f64); N],
-    rot3: [(f64, f64); 3],
+struct SineRotor<const K: usize> {
+    sines: [Sine; K],
+    /// Current `(sin, cos)` of each phase, and the rotation per step.
+    sc: [(f64, f64); K],
+    rot: [(f64, f64); K],
 }
 
-#[derive(Debug, Clone, Copy)]
-enum RotorKind<const N: usize> {
-    None,
-    /// `f* = K x_d + B xdot_d`.
-    Point {
-        sines: [Sine; 3],
-        stiffness: f64,
-        damping: f64,
-    },
-    Joint([Sine; N]),
-}
-
-impl<const N: usize> ExogenousRotor<N> {
-    fn new(config: &PlantConfig<N>, t: f64, step: f64) -> Self {
-        let phase = |w: &Sine| (w.omega_rad_s * t + w.phase_rad).sin_cos();
-        let rot = |w: &Sine| (w.omega_rad_s * step).sin_cos();
-        let mut r = ExogenousRotor {
-            kind: RotorKind::None,
-            sc: [(0.0, 1.0); N],
-            sc3: [(0.0, 1.0); 3],
-            rot: [(0.0, 1.0); N],
-            rot3: [(0.0, 1.0); 3],
-        };
-        match (&config.exogenous, &config.impedance) {
-            (Exogenous::IntendedPoint(sines), Some(imp)) => {
-                r.kind =
-                    RotorKind::Point { sines: *sines, stiffness: imp.stiffness_n_per_m, damping: imp.damping_ns_per_m };
-                r.sc3 = std::array::from_fn(|i| phase(&sines[i]));
-                r.rot3 = std::array::from_fn(|i| rot(&sines[i]));
-            }
-            (Exogenous::JointTorque(sines), _) => {
-                r.kind = RotorKind::Joint(*sines);
-                r.sc = std::array::from_fn(|i| phase(&sines[i]));
-                r.rot = std::array::from_fn(|i| rot(&sines[i]));
-            }
-            // Without an impedance there is no hand to pull: validated away by the scenario.
-            (Exogenous::None, _) | (Exogenous::IntendedPoint(_), None) => {}
+impl<const K: usize> SineRotor<K> {
+    fn new(sines: &[Sine; K], t: f64, step: f64) -> Self {
+        SineRotor {
+            sines: *sines,
+            sc: std::array::from_fn(|i| (sines[i].omega_rad_s * t + sines[i].phase_rad).sin_cos()),
+            rot: std::array::from_fn(|i| (sines[i].omega_rad_s * step).sin_cos()),
         }
-        r
     }
 
     #[inline]
     fn advance(&mut self) {
-        let turn = |(s, c): (f64, f64), (sr, cr): (f64, f64)| (s * cr + c * sr, c * cr - s * sr);
-        match self.kind {
-            RotorKind::None => {}
-            RotorKind::Point { .. } => {
-                for i in 0..3 {
-                    self.sc3[i] = turn(self.sc3[i], self.rot3[i]);
-                }
-            }
-            RotorKind::Joint(_) => {
-                for i in 0..N {
-                    self.sc[i] = turn(self.sc[i], self.rot[i]);
-                }
-            }
+        for (sc, (sr, cr)) in self.sc.iter_mut().zip(self.rot) {
+            let (s, c) = *sc;
+            *sc = (s * cr + c * sr, c * cr - s * sr);
+        }
+    }
+
+    /// `a_i sin(.)`.
+    #[inline]
+    fn value(&self, i: usize) -> f64 {
+        self.sines[i].amplitude * self.sc[i].0
+    }
+
+    /// The time derivative `a_i w_i cos(.)`.
+    #[inline]
+    fn rate(&self, i: usize) -> f64 {
+        self.sines[i].amplitude * self.sines[i].omega_rad_s * self.sc[i].1
+    }
+}
+
+/// The exogenous input of a plant, stepped by [`SineRotor`]s.
+#[derive(Debug, Clone, Copy)]
+enum ExogenousRotor<const N: usize> {
+    None,
+    /// The hand pulls toward `x_d(t)`: `f* = K x_d + B xdot_d`.
+    Point {
+        xd: SineRotor<3>,
+        stiffness: f64,
+        damping: f64,
+    },
+    Joint(SineRotor<N>),
+}
+
+impl<const N: usize> ExogenousRotor<N> {
+    /// The input at `t`, to be stepped by `step` per [`ExogenousRotor::advance`].
+    fn new(config: &PlantConfig<N>, t: f64, step: f64) -> Self {
+        match (&config.exogenous, &config.impedance) {
+            (Exogenous::IntendedPoint(sines), Some(imp)) => ExogenousRotor::Point {
+                xd: SineRotor::new(sines, t, step),
+                stiffness: imp.stiffness_n_per_m,
+                damping: imp.damping_ns_per_m,
+            },
+            (Exogenous::JointTorque(sines), _) => ExogenousRotor::Joint(SineRotor::new(sines, t, step)),
+            // Without an impedance there is no hand to pull: validated away by the scenario.
+            (Exogenous::None, _) | (Exogenous::IntendedPoint(_), None) => ExogenousRotor::None,
+        }
+    }
+
+    #[inline]
+    fn advance(&mut self) {
+        match self {
+            ExogenousRotor::None => {}
+            ExogenousRotor::Point { xd, .. } => xd.advance(),
+            ExogenousRotor::Joint(r) => r.advance(),
         }
     }
 
     #[inline]
     fn value(&self) -> ExogenousValue<N> {
-        match &self.kind {
-            RotorKind::None => ExogenousValue::Joint(Vector::<N>::zeros()),
-            RotorKind::Point { sines, stiffness, damping } => {
-                let x = Vector3::from_fn(|i, _| sines[i].amplitude * self.sc3[i].0);
-                let v = Vector3::from_fn(|i, _| sines[i].amplitude * sines[i].omega_rad_s * self.sc3[i].1);
+        match self {
+            ExogenousRotor::None => ExogenousValue::Joint(Vector::<N>::zeros()),
+            ExogenousRotor::Point { xd, stiffness, damping } => {
+                let x = Vector3::from_fn(|i, _| xd.value(i));
+                let v = Vector3::from_fn(|i, _| xd.rate(i));
                 ExogenousValue::Task(x * *stiffness + v * *damping)
             }
-            RotorKind::Joint(sines) => {
-                ExogenousValue::Joint(Vector::<N>::from_fn(|i, _| sines[i].amplitude * self.sc[i].0))
-            }
+            ExogenousRotor::Joint(r) => ExogenousValue::Joint(Vector::<N>::from_fn(|i, _| r.value(i))),
         }
     }
 }
@@ -214,8 +218,8 @@ enum ExogenousValue<const N: usize> {
     Joint(Vector<N>),
 }
 
+#[cfg(test)]
 impl<const N: usize> ExogenousValue<N> {
-    #[inline]
     fn joint_torque(&self, jacobian: &crate::math::Jacobian<N>) -> Vector<N> {
         match self {
             ExogenousValue::Task(f) => jacobian.transpose() * f,
@@ -257,7 +261,7 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
     /// The joint acceleration at time `t` under torque `tau` at the current state
     /// (the ideal accelerometer of MODEL.md section 4 step 3).
     pub fn acceleration(&self, t: f64, tau: &Vector<N>) -> Result<Vector<N>, PlantError> {
-        self.derivative(&self.state, tau, &self.exogenous_at(t)).map(|d| d.qdd)
+        self.derivative(&self.state, tau, &ExogenousRotor::new(&self.config, t, 0.0).value()).map(|d| d.qdd)
     }
 
     /// Advance the state by `dt` with `tau` held, in `substeps` RK4 steps, and return the
@@ -295,26 +299,6 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
         }
         self.state = s;
         Ok(qdd_start.unwrap_or_else(Vector::<N>::zeros))
-    }
-
-    /// The exogenous input at `t`: a task-space force `f*` or a joint torque.
-    fn exogenous_at(&self, t: f64) -> ExogenousValue<N> {
-        match (&self.config.exogenous, &self.config.impedance) {
-            (Exogenous::IntendedPoint(xd), Some(imp)) => {
-                let x = Vector3::new(xd[0].value(t), xd[1].value(t), xd[2].value(t));
-                let v = Vector3::new(xd[0].rate(t), xd[1].rate(t), xd[2].rate(t));
-                ExogenousValue::Task(x * imp.stiffness_n_per_m + v * imp.damping_ns_per_m)
-            }
-            // Without an impedance there is no hand to pull: validated away by the scenario.
-            (Exogenous::None, _) | (Exogenous::IntendedPoint(_), None) => ExogenousValue::Joint(Vector::<N>::zeros()),
-            (Exogenous::JointTorque(w), _) => ExogenousValue::Joint(Vector::<N>::from_fn(|i, _| w[i].value(t))),
-        }
-    }
-
-    /// The exogenous joint torque `J^T f*` at time `t` and the current state.
-    pub fn exogenous_torque(&self, t: f64) -> Vector<N> {
-        let jac = self.robot.jacobian(&self.state.q);
-        self.exogenous_at(t).joint_torque(&jac)
     }
 
     /// Joint torques from friction, stops and the wall (everything but the rigid body, the
@@ -542,12 +526,19 @@ mod tests {
                 gravity: 9.81,
                 substeps: 4,
             };
-            let plant = Plant::new(crate::Phantom::default(), config, PlantState::at_rest(Vector::<3>::zeros()));
             let t = 1234.567;
-            let mut rotor = ExogenousRotor::new(&plant.config, t, 0.00025);
-            let jac = crate::Robot::jacobian(&plant.robot, &Vector::<3>::new(0.1, 0.2, 0.3));
+            let mut rotor = ExogenousRotor::new(&config, t, 0.00025);
+            let jac = crate::Robot::jacobian(&crate::Phantom::default(), &Vector::<3>::new(0.1, 0.2, 0.3));
             for k in 0..9 {
-                let direct = plant.exogenous_at(t + 0.00025 * k as f64).joint_torque(&jac);
+                let tk = t + 0.00025 * k as f64;
+                let direct = match exogenous {
+                    Exogenous::JointTorque(w) => Vector::<3>::from_fn(|i, _| w[i].value(tk)),
+                    _ => {
+                        let x = Vector3::from_fn(|i, _| sines[i].value(tk));
+                        let v = Vector3::from_fn(|i, _| sines[i].rate(tk));
+                        jac.transpose() * (x * imp.stiffness_n_per_m + v * imp.damping_ns_per_m)
+                    }
+                };
                 let rotated = rotor.value().joint_torque(&jac);
                 assert!((direct - rotated).norm() < 1e-12, "k = {k}: {direct} vs {rotated}");
                 rotor.advance();

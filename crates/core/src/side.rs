@@ -55,15 +55,9 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
     /// One tick at `t` with the delayed remote sample: error, torque, acceleration, controller
     /// update, then the plant over `dt`. Allocates nothing.
     pub fn tick(&mut self, t: f64, remote: &JointSample<N>) -> Result<TickRecord<N>, PlantError> {
-        let state = self.plant.state;
-        let obs = observation(t, &state, remote);
+        let (state, obs) = self.observe(t, remote);
         let command = self.controller.command(&obs);
-        // The plant's step returns the acceleration at t_k under this torque (step 3); the
-        // controller's update does not touch the plant, so stepping first keeps the order.
-        let qdd = self.plant.step(t, &command.tau, self.dt)?;
-        let record = self.record(t, state, &obs, command, qdd);
-        self.controller.update(&obs, &qdd, self.dt);
-        Ok(record)
+        self.apply(t, state, &obs, command, true)
     }
 
     /// A tick with a given command instead of the controller's (a link watchdog's damping-only
@@ -74,10 +68,8 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         remote: &JointSample<N>,
         command: Command<N>,
     ) -> Result<TickRecord<N>, PlantError> {
-        let state = self.plant.state;
-        let obs = observation(t, &state, remote);
-        let qdd = self.plant.step(t, &command.tau, self.dt)?;
-        Ok(self.record(t, state, &obs, command, qdd))
+        let (state, obs) = self.observe(t, remote);
+        self.apply(t, state, &obs, command, false)
     }
 
     /// A tick whose applied torque blends the controller's with `other` (a watchdog's ramp back
@@ -90,14 +82,34 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         other: &Command<N>,
         alpha: f64,
     ) -> Result<TickRecord<N>, PlantError> {
-        let state = self.plant.state;
-        let obs = observation(t, &state, remote);
+        let (state, obs) = self.observe(t, remote);
         let own = self.controller.command(&obs);
         let a = alpha.clamp(0.0, 1.0);
         let command = Command { taubar: own.taubar, tau: own.tau * a + other.tau * (1.0 - a) };
+        self.apply(t, state, &obs, command, true)
+    }
+
+    fn observe(&self, t: f64, remote: &JointSample<N>) -> (PlantState<N>, Observation<N>) {
+        let s = self.plant.state;
+        (s, Observation { t, q: s.q, qd: s.qd, remote_q: remote.q, remote_qd: remote.qd })
+    }
+
+    /// Apply `command` over the tick. The plant's step returns the acceleration at `t_k` under
+    /// this torque (MODEL.md section 4 step 3); the controller's update does not touch the plant,
+    /// so stepping first keeps the order.
+    fn apply(
+        &mut self,
+        t: f64,
+        state: PlantState<N>,
+        obs: &Observation<N>,
+        command: Command<N>,
+        update_controller: bool,
+    ) -> Result<TickRecord<N>, PlantError> {
         let qdd = self.plant.step(t, &command.tau, self.dt)?;
-        let record = self.record(t, state, &obs, command, qdd);
-        self.controller.update(&obs, &qdd, self.dt);
+        let record = self.record(t, state, obs, command, qdd);
+        if update_controller {
+            self.controller.update(obs, &qdd, self.dt);
+        }
         Ok(record)
     }
 
@@ -119,8 +131,4 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
             diagnostics: self.controller.diagnostics(),
         }
     }
-}
-
-fn observation<const N: usize>(t: f64, state: &PlantState<N>, remote: &JointSample<N>) -> Observation<N> {
-    Observation { t, q: state.q, qd: state.qd, remote_q: remote.q, remote_qd: remote.qd }
 }
