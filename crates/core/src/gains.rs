@@ -2,7 +2,6 @@
 //! design rule of [34]. Reports carry every number so a user can see why a check fails.
 
 use crate::controller::{BaselineGains, PaperGains};
-use crate::math::Vector;
 
 /// One checked inequality, with the numbers on both sides.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,18 +80,20 @@ pub fn check_paper(side: &'static str, g: &PaperGains, tau_max: f64, incoming_ra
 }
 
 /// The design rule of [34] for one side: `gamma_i + Kp <= tau_M` per joint, `gamma_i` the
-/// largest gravity torque of joint `i` over its range.
-pub fn check_baseline<const N: usize>(
+/// largest gravity torque of joint `i` over its range (one entry per joint).
+pub fn check_baseline(
     side: &'static str,
     g: &BaselineGains,
     tau_max: f64,
-    max_gravity: &Vector<N>,
+    max_gravity: &[f64],
 ) -> (&'static str, Vec<Condition>) {
-    let conditions = (0..N)
-        .map(|i| {
+    let conditions = max_gravity
+        .iter()
+        .enumerate()
+        .map(|(i, &gamma)| {
             Condition::new(
-                format!("joint {}: gamma + Kp <= tau_M   [gamma = {:.6}]", i + 1, max_gravity[i]),
-                max_gravity[i] + g.kp,
+                format!("joint {}: gamma + Kp <= tau_M   [gamma = {gamma:.6}]", i + 1),
+                gamma + g.kp,
                 "<=",
                 tau_max,
             )

@@ -422,13 +422,13 @@ fn paper_gain_check_failures() {
 #[test]
 fn baseline_design_rule() {
     let gamma = Phantom::default().max_gravity_torque();
-    let (_, ok) = check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, &gamma);
+    let (_, ok) = check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
     assert_eq!(ok.len(), 3);
     assert!(ok.iter().all(|c| c.holds), "Kp = 0.12 must pass: {ok:?}");
     let worst = ok.iter().map(|c| c.lhs).fold(0.0, f64::max);
     assert!((worst - (0.073755 + 0.12)).abs() < 1e-5, "largest gamma + Kp = {worst}");
     let g = BaselineGains { kp: 0.13, ..BaselineGains::DEFAULT };
-    let (_, bad) = check_baseline("slave", &g, TAU_M, &gamma);
+    let (_, bad) = check_baseline("slave", &g, TAU_M, gamma.as_slice());
     assert!(!bad.iter().all(|c| c.holds), "Kp = 0.13 must fail: {bad:?}");
     assert!(bad[0].holds && bad[1].holds && !bad[2].holds, "only joint 3 (gamma 0.0738) breaks: {bad:?}");
 }

@@ -36,6 +36,14 @@ impl RobotSpec {
         }
     }
 
+    /// The largest `|g_i|` over the joint range, per joint (for [34]'s design rule).
+    pub fn max_gravity_torque(&self) -> Vec<f64> {
+        match self {
+            RobotSpec::Phantom(r) => r.max_gravity_torque().as_slice().to_vec(),
+            RobotSpec::Planar(r) => r.max_gravity_torque().as_slice().to_vec(),
+        }
+    }
+
     fn gravity(&self) -> f64 {
         match self {
             RobotSpec::Phantom(r) => r.gravity,

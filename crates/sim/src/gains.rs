@@ -4,8 +4,7 @@
 use std::fmt::Write as _;
 
 use teleop_core::gains::{check_baseline, check_paper, Condition, PaperReport};
-use teleop_core::Robot;
-use teleop_scenario::{ControllerKind, RobotSpec, Scenario};
+use teleop_scenario::{ControllerKind, Scenario};
 
 /// The result of checking a scenario's gains for one controller.
 #[derive(Debug, Clone)]
@@ -31,24 +30,8 @@ impl GainReport {
                 baseline: vec![],
             },
             ControllerKind::Baseline => {
-                let gamma: Vec<f64> = match &s.robot {
-                    RobotSpec::Phantom(r) => r.max_gravity_torque().iter().copied().collect(),
-                    RobotSpec::Planar(r) => r.max_gravity_torque().iter().copied().collect(),
-                };
-                let conds = |side| match gamma.len() {
-                    3 => check_baseline(
-                        side,
-                        &s.baseline,
-                        s.tau_max_nm,
-                        &teleop_core::Vector::<3>::from_column_slice(&gamma),
-                    ),
-                    _ => check_baseline(
-                        side,
-                        &s.baseline,
-                        s.tau_max_nm,
-                        &teleop_core::Vector::<2>::from_column_slice(&gamma),
-                    ),
-                };
+                let gamma = s.robot.max_gravity_torque();
+                let conds = |side| check_baseline(side, &s.baseline, s.tau_max_nm, &gamma);
                 GainReport { controller, paper: vec![], baseline: vec![conds("master"), conds("slave")] }
             }
         }
