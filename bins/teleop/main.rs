@@ -26,23 +26,13 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run the deterministic in-process simulation of a scenario.
+    /// Writes samples.csv, summary.json, positions.png and torques.png into --out.
     Sim {
-        scenario: PathBuf,
+        #[command(flatten)]
+        run: RunArgs,
         /// Controller to run (default: the scenario's `controller`).
         #[arg(long, value_enum)]
         controller: Option<ControllerArg>,
-        /// Override the scenario's duration (s).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Output directory (created): samples.csv, summary.json, positions.png, torques.png.
-        #[arg(long)]
-        out: PathBuf,
-        /// Run even when the gain conditions are not satisfied.
-        #[arg(long)]
-        allow_unproven_gains: bool,
-        /// Skip the PNG plots.
-        #[arg(long)]
-        no_plots: bool,
     },
     /// Print every gain condition with its numbers and the feasible theta interval.
     CheckGains {
@@ -56,18 +46,30 @@ enum Command {
     /// Print one table for a networked run directory (master/, slave/, proxy/, and sim/ if present).
     Report { dir: PathBuf },
     /// Run both controllers on a scenario and print a side-by-side table.
+    ///
+    /// Writes paper/, baseline/, comparison.json, comparison.txt and sync-error.png into --out.
     Compare {
-        scenario: PathBuf,
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Output directory: paper/, baseline/, comparison.json, sync-error.png.
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long)]
-        allow_unproven_gains: bool,
-        #[arg(long)]
-        no_plots: bool,
+        #[command(flatten)]
+        run: RunArgs,
     },
+}
+
+/// What `sim` and `compare` share.
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    scenario: PathBuf,
+    /// Override the scenario's duration (s).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Output directory (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Run even when the gain conditions are not satisfied.
+    #[arg(long)]
+    allow_unproven_gains: bool,
+    /// Skip the PNG plots.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -114,10 +116,11 @@ fn main() -> ExitCode {
 
 fn run(cmd: Command) -> Result<(), Failure> {
     match cmd {
-        Command::Sim { scenario, controller, duration, out, allow_unproven_gains, no_plots } => {
-            let s = load(&scenario, duration)?;
+        Command::Sim { run: args, controller } => {
+            let s = load(&args.scenario, args.duration)?;
             let kind = controller.map(ControllerKind::from).unwrap_or(s.controller);
-            let run = sim_one(&s, kind, &out, allow_unproven_gains, !no_plots)?;
+            let out = args.out.clone();
+            let run = sim_one(&s, kind, &out, &args)?;
             print_run(&run, &out);
             Ok(())
         }
@@ -151,16 +154,17 @@ fn run(cmd: Command) -> Result<(), Failure> {
             print!("{}", report(&dir)?);
             Ok(())
         }
-        Command::Compare { scenario, duration, out, allow_unproven_gains, no_plots } => {
-            let s = load(&scenario, duration)?;
-            let paper = sim_one(&s, ControllerKind::Paper, &out.join("paper"), allow_unproven_gains, !no_plots)?;
-            let base = sim_one(&s, ControllerKind::Baseline, &out.join("baseline"), allow_unproven_gains, !no_plots)?;
+        Command::Compare { run: args } => {
+            let s = load(&args.scenario, args.duration)?;
+            let out = args.out.clone();
+            let paper = sim_one(&s, ControllerKind::Paper, &out.join("paper"), &args)?;
+            let base = sim_one(&s, ControllerKind::Baseline, &out.join("baseline"), &args)?;
             let table = compare_table(&paper, &base);
             print!("{table}");
             std::fs::write(out.join("comparison.txt"), &table)?;
             let json = serde_json::json!({ "paper": paper.summary, "baseline": base.summary });
             output::write_json(&out.join("comparison.json"), &json)?;
-            if !no_plots {
+            if !args.no_plots {
                 let png = out.join("sync-error.png");
                 teleop_plot::plot_comparison(
                     &[("paper", &out.join("paper")), ("baseline [34]", &out.join("baseline"))],
@@ -183,17 +187,11 @@ fn load(path: &Path, duration: Option<f64>) -> Result<Scenario, Failure> {
 }
 
 /// Check gains, simulate, write `samples.csv`, `summary.json` and the plots into `out`.
-fn sim_one(
-    s: &Scenario,
-    kind: ControllerKind,
-    out: &Path,
-    allow_unproven: bool,
-    plots: bool,
-) -> Result<SimRun, Failure> {
+fn sim_one(s: &Scenario, kind: ControllerKind, out: &Path, args: &RunArgs) -> Result<SimRun, Failure> {
     let report = GainReport::for_scenario(s, kind);
     if !report.proven() {
         let failures = report.failures().join("\n  ");
-        if !allow_unproven {
+        if !args.allow_unproven_gains {
             return Err(Failure {
                 code: 3,
                 error: anyhow::anyhow!(
@@ -217,7 +215,7 @@ fn sim_one(
         m.insert("config".into(), serde_json::to_value(&s.raw)?);
     }
     output::write_json(&out.join("summary.json"), &json)?;
-    if plots {
+    if !args.no_plots {
         teleop_plot::plot_run(out).with_context(|| format!("plotting {}", out.display()))?;
     }
     if let Some(f) = &run.summary.failure {
