@@ -6,7 +6,9 @@ use std::net::{SocketAddr, UdpSocket};
 
 use serde::Serialize;
 use teleop_core::{JointSample, Vector};
-use teleop_wire::{decode, decode_authenticated, encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
+use teleop_wire::{
+    decode, decode_authenticated, encode, encode_authenticated, DecodeError, Key, Kind, StateMessage, MAX_DATAGRAM,
+};
 
 use crate::receiver::{Arrival, SequenceTracker, StreamCounts};
 
@@ -16,59 +18,105 @@ const OLD_SESSIONS: usize = 16;
 /// Most datagrams handled per tick: a flood cannot stall the tick.
 pub const MAX_DATAGRAMS_PER_POLL: usize = 64;
 
-/// Rejected datagrams, per reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Rejections {
-    pub length: u64,
-    pub magic: u64,
-    pub version: u64,
-    pub kind: u64,
-    pub joint_count: u64,
-    pub flags: u64,
-    pub non_finite: u64,
-    /// From an address other than the configured peer.
-    pub wrong_sender: u64,
-    /// From a session the peer has since replaced.
-    pub old_session: u64,
+/// Why a datagram was rejected: the decoder's reasons and the link's own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reject {
+    Length,
+    Magic,
+    Version,
+    Kind,
+    JointCount,
+    Flags,
+    NonFinite,
     /// A key is configured and the datagram carries no tag.
-    pub unauthenticated: u64,
+    Unauthenticated,
     /// The tag does not verify under the configured key.
-    pub bad_tag: u64,
+    BadTag,
+    /// From an address other than the configured peer.
+    WrongSender,
+    /// From a session the peer has since replaced.
+    OldSession,
     /// Authenticated, but its sequence is not above the newest seen (anti-replay).
-    pub replay: u64,
+    Replay,
 }
+
+impl Reject {
+    pub const ALL: [Reject; 12] = [
+        Reject::Length,
+        Reject::Magic,
+        Reject::Version,
+        Reject::Kind,
+        Reject::JointCount,
+        Reject::Flags,
+        Reject::NonFinite,
+        Reject::Unauthenticated,
+        Reject::BadTag,
+        Reject::WrongSender,
+        Reject::OldSession,
+        Reject::Replay,
+    ];
+
+    /// The counter name in `summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Reject::Length => "length",
+            Reject::Magic => "magic",
+            Reject::Version => "version",
+            Reject::Kind => "kind",
+            Reject::JointCount => "joint_count",
+            Reject::Flags => "flags",
+            Reject::NonFinite => "non_finite",
+            Reject::Unauthenticated => "unauthenticated",
+            Reject::BadTag => "bad_tag",
+            Reject::WrongSender => "wrong_sender",
+            Reject::OldSession => "old_session",
+            Reject::Replay => "replay",
+        }
+    }
+}
+
+impl From<DecodeError> for Reject {
+    fn from(e: DecodeError) -> Self {
+        match e {
+            DecodeError::TooShort { .. } | DecodeError::BadLength { .. } => Reject::Length,
+            DecodeError::BadMagic { .. } => Reject::Magic,
+            DecodeError::BadVersion { .. } => Reject::Version,
+            DecodeError::BadKind { .. } => Reject::Kind,
+            DecodeError::BadJointCount { .. } => Reject::JointCount,
+            DecodeError::BadFlags { .. } => Reject::Flags,
+            DecodeError::NonFinite { .. } => Reject::NonFinite,
+            DecodeError::Unauthenticated => Reject::Unauthenticated,
+            DecodeError::BadTag => Reject::BadTag,
+        }
+    }
+}
+
+/// Rejected datagrams, per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejections([u64; 12]);
 
 impl Rejections {
     pub fn total(&self) -> u64 {
-        self.length
-            + self.magic
-            + self.version
-            + self.kind
-            + self.joint_count
-            + self.flags
-            + self.non_finite
-            + self.wrong_sender
-            + self.old_session
-            + self.unauthenticated
-            + self.bad_tag
-            + self.replay
+        self.0.iter().sum()
     }
 
-    fn count(&mut self, reason: &str) {
-        match reason {
-            "length" => self.length += 1,
-            "magic" => self.magic += 1,
-            "version" => self.version += 1,
-            "kind" => self.kind += 1,
-            "joint_count" => self.joint_count += 1,
-            "flags" => self.flags += 1,
-            "non_finite" => self.non_finite += 1,
-            "wrong_sender" => self.wrong_sender += 1,
-            "unauthenticated" => self.unauthenticated += 1,
-            "bad_tag" => self.bad_tag += 1,
-            "replay" => self.replay += 1,
-            _ => self.old_session += 1,
+    pub fn get(&self, r: Reject) -> u64 {
+        self.0[r as usize]
+    }
+
+    fn count(&mut self, r: Reject) {
+        self.0[r as usize] += 1;
+    }
+}
+
+impl Serialize for Rejections {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(Reject::ALL.len()))?;
+        for r in Reject::ALL {
+            m.serialize_entry(r.as_str(), &self.get(r))?;
         }
+        m.end()
     }
 }
 
@@ -76,9 +124,8 @@ impl Rejections {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PollOutcome {
     pub fresh: bool,
-    pub rejected: u64,
     /// The reason of the last rejection, for a rate-limited log line.
-    pub last_reject: Option<&'static str>,
+    pub last_reject: Option<Reject>,
     pub new_session: Option<u64>,
 }
 
@@ -151,10 +198,6 @@ impl<const N: usize> Link<N> {
         })
     }
 
-    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
-        self.socket.local_addr()
-    }
-
     /// The newest remote sample (the peer's initial state before any arrived).
     pub fn remote(&self) -> &JointSample<N> {
         &self.remote
@@ -204,39 +247,34 @@ impl<const N: usize> Link<N> {
             };
             if let Err(reason) = self.accept(len, from, &mut out) {
                 self.rejections.count(reason);
-                out.rejected += 1;
                 out.last_reject = Some(reason);
             }
         }
         out
     }
 
-    fn accept(&mut self, len: usize, from: SocketAddr, out: &mut PollOutcome) -> Result<(), &'static str> {
+    fn accept(&mut self, len: usize, from: SocketAddr, out: &mut PollOutcome) -> Result<(), Reject> {
         if self.config.accept_from.is_some_and(|a| a != from) {
-            return Err("wrong_sender");
+            return Err(Reject::WrongSender);
         }
         let bytes = &self.rx[..len];
         let msg = match &self.config.key {
             Some(k) => decode_authenticated(bytes, k),
             None => decode(bytes),
         }
-        .map_err(|e| e.reason())?;
+        .map_err(Reject::from)?;
         if msg.kind != self.peer_kind {
-            return Err("kind");
+            return Err(Reject::Kind);
         }
         if msg.joints() != N {
-            return Err("joint_count");
+            return Err(Reject::JointCount);
         }
         match self.peer_session {
             Some(s) if s == msg.session_id => {}
-            _ if self.old_sessions[..self.old_len].contains(&msg.session_id) => return Err("old_session"),
+            _ if self.old_sessions[..self.old_len].contains(&msg.session_id) => return Err(Reject::OldSession),
             Some(s) => {
                 // The peer restarted: a new session replaces the old one.
-                let c = self.tracker.counts();
-                self.past.received += c.received;
-                self.past.lost += c.lost;
-                self.past.duplicate += c.duplicate;
-                self.past.reordered += c.reordered;
+                self.past += self.tracker.counts();
                 self.old_sessions[self.old_next] = s;
                 self.old_next = (self.old_next + 1) % OLD_SESSIONS;
                 self.old_len = (self.old_len + 1).min(OLD_SESSIONS);
@@ -252,7 +290,7 @@ impl<const N: usize> Link<N> {
             }
         }
         if self.config.key.is_some() && self.tracker.highest().is_some_and(|h| msg.sequence <= h) {
-            return Err("replay");
+            return Err(Reject::Replay);
         }
         if self.tracker.observe(msg.sequence) == Arrival::Fresh {
             self.remote = JointSample {
@@ -267,14 +305,15 @@ impl<const N: usize> Link<N> {
 
     /// Packet counters for `summary.json`.
     pub fn packet_summary(&self) -> serde_json::Value {
-        let c = self.tracker.counts();
+        let mut c = self.past;
+        c += self.tracker.counts();
         serde_json::json!({
             "sent": self.sent,
             "send_errors": self.send_errors,
-            "received": c.received + self.past.received,
-            "lost": c.lost + self.past.lost,
-            "duplicate": c.duplicate + self.past.duplicate,
-            "reordered": c.reordered + self.past.reordered,
+            "received": c.received,
+            "lost": c.lost,
+            "duplicate": c.duplicate,
+            "reordered": c.reordered,
             "rejected": self.rejections.total(),
             "rejected_by_reason": self.rejections,
             "peer_sessions_seen": self.sessions_seen,
@@ -288,13 +327,5 @@ impl<const N: usize> Link<N> {
 
     pub fn rejections(&self) -> &Rejections {
         &self.rejections
-    }
-
-    pub fn counts(&self) -> StreamCounts {
-        self.tracker.counts()
-    }
-
-    pub fn sent(&self) -> u64 {
-        self.sent
     }
 }

@@ -13,50 +13,31 @@ use teleop_core::controller::{damping_only, Controller};
 use teleop_core::{JointSample, Phantom, PlanarArm, Robot, Side, Vector};
 use teleop_scenario::{ControllerKind, RobotSpec, Scenario};
 use teleop_sim::metrics::{Accumulator, TorqueStats};
-use teleop_sim::{side_for, SideName};
+use teleop_sim::side_for;
 use teleop_wire::{Key, Kind};
 
-use crate::link::{Link, LinkConfig};
+use crate::link::{Link, LinkConfig, Reject};
 use crate::rt::{self, RtMode, RtStatus};
 use crate::timing::{Clock, FixedRate, Histogram, MonotonicClock, TickSlot};
 use crate::watchdog::{Action, LinkState, Thresholds, Transition, Watchdog};
 use crate::writer::{self, Row, RowSender};
 
-/// Which side this node is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Master,
-    Slave,
+/// Which side this node is: the simulation's side names serve the nodes too.
+pub use teleop_sim::SideName as Role;
+
+/// The datagram kind this side sends.
+fn wire_kind(role: Role) -> Kind {
+    match role {
+        Role::Master => Kind::MasterState,
+        Role::Slave => Kind::SlaveState,
+    }
 }
 
-impl Role {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Role::Master => "master",
-            Role::Slave => "slave",
-        }
-    }
-
-    fn side(self) -> SideName {
-        match self {
-            Role::Master => SideName::Master,
-            Role::Slave => SideName::Slave,
-        }
-    }
-
-    fn kind(self) -> Kind {
-        match self {
-            Role::Master => Kind::MasterState,
-            Role::Slave => Kind::SlaveState,
-        }
-    }
-
-    /// Column prefixes: own side, remote side.
-    fn prefixes(self) -> (&'static str, &'static str) {
-        match self {
-            Role::Master => ("m", "s"),
-            Role::Slave => ("s", "m"),
-        }
+/// Column prefixes: own side, remote side.
+fn prefixes(role: Role) -> (&'static str, &'static str) {
+    match role {
+        Role::Master => ("m", "s"),
+        Role::Slave => ("s", "m"),
     }
 }
 
@@ -102,7 +83,7 @@ pub enum NodeError {
 #[derive(Debug, Clone, Copy)]
 pub enum Event {
     Overrun { tick: u64, skipped: u64, lateness_us: u64 },
-    Rejected { reason: &'static str, total: u64 },
+    Rejected { reason: Reject, total: u64 },
     PeerSession { id: u64 },
     FirstSample { tick: u64 },
     PlantFailure { tick: u64 },
@@ -122,9 +103,9 @@ pub struct NodeTick<const N: usize, R> {
     dt: f64,
     half_tick: u64,
     last_tau: Vector<N>,
+    /// One entry per executed tick (its count is the tick count).
     pub lateness: Histogram,
     pub overruns: u64,
-    pub ticks: u64,
     errors: Accumulator,
     torques: TorqueStats,
     first_sample_logged: bool,
@@ -144,13 +125,13 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         events: Sender<Event>,
     ) -> std::io::Result<Self> {
         let s = &opts.scenario;
-        let side = side_for::<N, R>(s, opts.role.side(), opts.controller, robot);
+        let side = side_for::<N, R>(s, opts.role, opts.controller, robot);
         let other = if opts.role == Role::Master { &s.slave } else { &s.master };
         let initial_remote = JointSample::of(&s.initial_state::<N>(other));
         let link = Link::new(
             socket,
             LinkConfig {
-                own_kind: opts.role.kind(),
+                own_kind: wire_kind(opts.role),
                 session_id,
                 peer: opts.peer,
                 accept_from: opts.accept_from,
@@ -170,7 +151,6 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
             last_tau: Vector::<N>::zeros(),
             lateness: Histogram::new(),
             overruns: 0,
-            ticks: 0,
             errors: Accumulator::new(N),
             torques: TorqueStats::new(N, s.tau_max_nm),
             first_sample_logged: false,
@@ -189,7 +169,7 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
 
     /// The `samples.csv` header.
     pub fn header(role: Role) -> Vec<String> {
-        let (me, other) = role.prefixes();
+        let (me, other) = prefixes(role);
         let mut h = vec!["t".to_string()];
         for p in ["q", "dq", "tau", "taubar", "e"] {
             h.extend((1..=N).map(|i| format!("{p}{me}{i}")));
@@ -251,15 +231,19 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         if let Some(c) = change {
             self.event(Event::Link(c));
         }
-        let safe = damping_only(&self.side.plant.state.qd, self.safe_k1, self.tau_max);
+        let safe = || damping_only(&self.side.plant.state.qd, self.safe_k1, self.tau_max);
         let result = match action {
             Action::Control => self.side.tick(t, &remote),
-            Action::Safe => self.side.tick_with(t, &remote, safe),
+            Action::Safe => self.side.tick_with(t, &remote, safe()),
             Action::ResetAndBlend(a) => {
+                let safe = safe();
                 self.side.controller.reset();
                 self.side.tick_blended(t, &remote, &safe, a)
             }
-            Action::Blend(a) => self.side.tick_blended(t, &remote, &safe, a),
+            Action::Blend(a) => {
+                let safe = safe();
+                self.side.tick_blended(t, &remote, &safe, a)
+            }
         };
         let record = match result {
             Ok(r) => r,
@@ -270,7 +254,6 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
         };
         self.last_tau = record.command.tau;
         self.lateness.record(slot.lateness_ns);
-        self.ticks += 1;
         if slot.index >= self.half_tick {
             self.errors.add(record.error.iter().copied());
         }
@@ -305,7 +288,7 @@ impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
     pub fn summary(&self) -> serde_json::Value {
         let side = self.role.as_str();
         serde_json::json!({
-            "ticks": self.ticks,
+            "ticks": self.lateness.count(),
             "tick_lateness_us": self.lateness.summary(),
             "overruns": self.overruns,
             "packets": self.link.packet_summary(),
@@ -365,15 +348,14 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     let period_ns = opts.scenario.period_us * 1000;
     let spin_ns = opts.spin_us * 1000;
     let (rt_mode, prio, cpu, start_at) = (opts.rt, opts.rt_priority, opts.cpu, opts.start_at);
-    let started = Instant::now();
-    let cpu_at_start = rt::process_cpu_seconds();
+    let meter = rt::CpuMeter::start();
     let (status_tx, status_rx) = bounded::<RtStatus>(1);
     let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
         move || -> Result<(NodeTick<N, R>, RtStatus, bool), rt::RtError> {
             let status = rt::apply(rt_mode, prio, cpu)?;
             let _ = status_tx.try_send(status.clone());
             let mut node = node;
-            let origin = wait_for_start(start_at);
+            let origin = crate::timing::wait_until(start_at);
             let clock = MonotonicClock::starting_at(origin);
             let mut rate = FixedRate::new(period_ns, spin_ns);
             while !stop.load(Ordering::Relaxed) && !node.failed {
@@ -398,7 +380,6 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         Ok(Err(e)) => return Err(NodeError::Rt(e)),
         Err(_) => return Err(NodeError::TickThread),
     };
-    let wall = started.elapsed().as_secs_f64();
     let mut summary = node.summary();
     let NodeTick { rows, events, .. } = node;
     drop(rows);
@@ -413,10 +394,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         m.insert("duration_s".into(), opts.scenario.duration_s.into());
         m.insert("tau_max_nm".into(), opts.scenario.tau_max_nm.into());
         m.insert("rows_written".into(), rows_written.into());
-        m.insert("wall_time_s".into(), wall.into());
-        let cpu = rt::process_cpu_seconds() - cpu_at_start;
-        m.insert("cpu_time_s".into(), cpu.into());
-        m.insert("cpu_share_of_one_core".into(), (if wall > 0.0 { cpu / wall } else { 0.0 }).into());
+        meter.record(m);
         m.insert("session_id".into(), format!("{session_id:016x}").into());
         m.insert("bind".into(), local.to_string().into());
         m.insert("peer".into(), opts.peer.to_string().into());
@@ -427,22 +405,6 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     }
     teleop_sim::output::write_json(&opts.out_dir.join("summary.json"), &summary)?;
     Ok(summary)
-}
-
-/// Block until the wall-clock `start_at` (if any) and return the monotonic instant of t = 0.
-fn wait_for_start(start_at: Option<SystemTime>) -> Instant {
-    let Some(at) = start_at else { return Instant::now() };
-    let clock = MonotonicClock::starting_now();
-    if let Ok(wait) = at.duration_since(SystemTime::now()) {
-        let ns = wait.as_nanos() as u64;
-        if ns > 200_000 {
-            clock.sleep_ns(ns - 200_000);
-        }
-        while SystemTime::now() < at {
-            std::hint::spin_loop();
-        }
-    }
-    Instant::now()
 }
 
 /// The log thread: turns tick events into tracing records, at most one line per reason per second.
@@ -472,7 +434,7 @@ fn log_events(role: Role, rx: Receiver<Event>) {
             }
             Event::Rejected { reason, total } => {
                 if due(&last_reject_log) {
-                    tracing::warn!(role, reason, total, "datagram rejected");
+                    tracing::warn!(role, reason = reason.as_str(), total, "datagram rejected");
                     last_reject_log = Some(Instant::now());
                 }
             }

@@ -26,6 +26,15 @@ pub struct StreamCounts {
     pub reordered: u64,
 }
 
+impl std::ops::AddAssign for StreamCounts {
+    fn add_assign(&mut self, o: StreamCounts) {
+        self.received += o.received;
+        self.lost += o.lost;
+        self.duplicate += o.duplicate;
+        self.reordered += o.reordered;
+    }
+}
+
 /// Sequence tracking for one peer session.
 #[derive(Debug, Clone, Default)]
 pub struct SequenceTracker {

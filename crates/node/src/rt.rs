@@ -124,3 +124,25 @@ pub fn process_cpu_seconds() -> f64 {
         tv(u.ru_utime) + tv(u.ru_stime)
     }
 }
+
+/// Wall and CPU time of a process from a starting point, for `summary.json`.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuMeter {
+    started: std::time::Instant,
+    cpu_at_start: f64,
+}
+
+impl CpuMeter {
+    pub fn start() -> Self {
+        CpuMeter { started: std::time::Instant::now(), cpu_at_start: process_cpu_seconds() }
+    }
+
+    /// Insert `wall_time_s`, `cpu_time_s` and `cpu_share_of_one_core` (CPU over wall time).
+    pub fn record(&self, m: &mut serde_json::Map<String, serde_json::Value>) {
+        let wall = self.started.elapsed().as_secs_f64();
+        let cpu = process_cpu_seconds() - self.cpu_at_start;
+        m.insert("wall_time_s".into(), wall.into());
+        m.insert("cpu_time_s".into(), cpu.into());
+        m.insert("cpu_share_of_one_core".into(), (if wall > 0.0 { cpu / wall } else { 0.0 }).into());
+    }
+}

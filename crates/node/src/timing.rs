@@ -2,7 +2,7 @@
 //! fixed-rate schedule with absolute deadlines (`deadline += period`, never `now + period`), and
 //! a lateness histogram that records without allocating.
 
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 /// A monotonic clock in nanoseconds since an origin.
 pub trait Clock {
@@ -41,6 +41,21 @@ impl Clock for MonotonicClock {
     fn sleep_ns(&self, ns: u64) {
         std::thread::sleep(Duration::from_nanos(ns));
     }
+}
+
+/// Block until the wall-clock `start_at` (if any: sleep, then spin the last 200 us) and return
+/// the monotonic instant of t = 0. The master, the slave and the proxy share t = 0 this way.
+pub fn wait_until(start_at: Option<SystemTime>) -> Instant {
+    let Some(at) = start_at else { return Instant::now() };
+    if let Ok(wait) = at.duration_since(SystemTime::now()) {
+        if wait > Duration::from_micros(200) {
+            std::thread::sleep(wait - Duration::from_micros(200));
+        }
+        while SystemTime::now() < at {
+            std::hint::spin_loop();
+        }
+    }
+    Instant::now()
 }
 
 /// What the schedule says about one tick.

@@ -17,7 +17,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, SystemTime};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
 use teleop_core::delay::{release_time, DelayProfile};
@@ -122,9 +122,7 @@ impl SendTimeMap {
     fn t_send_ns(&mut self, session: u64, timestamp_ns: u64, arrival_ns: u64) -> u64 {
         let sample = arrival_ns as i128 - timestamp_ns as i128;
         if self.session != Some(session) || sample < self.offset_ns {
-            if self.session != Some(session) {
-                self.session = Some(session);
-            }
+            self.session = Some(session);
             self.offset_ns = sample;
         }
         (timestamp_ns as i128 + self.offset_ns).clamp(0, arrival_ns as i128) as u64
@@ -145,8 +143,8 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
     let bind = |addr| UdpSocket::bind(addr).map_err(|source| ProxyError::Bind { addr, source });
     let sock_m = bind(opts.listen_master)?;
     let sock_s = bind(opts.listen_slave)?;
-    let origin = wait_for(opts.start_at);
-    let (started, cpu_at_start) = (Instant::now(), rt::process_cpu_seconds());
+    let origin = teleop_node::timing::wait_until(opts.start_at);
+    let meter = rt::CpuMeter::start();
     let clock = MonotonicClock::starting_at(origin);
     let queue = Arc::new(Shared { queue: Mutex::new(ReleaseQueue::with_capacity(8192)), scheduler: OnceLock::new() });
     let (log_tx, log_rx) = bounded::<PacketLog>(65536);
@@ -218,13 +216,8 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
             "applied_minus_profile_signed_mean_us": if s.forwarded > 0 { s.delay_error_sum_us / s.forwarded as f64 } else { 0.0 },
         })
     };
-    let wall = started.elapsed().as_secs_f64();
-    let cpu = rt::process_cpu_seconds() - cpu_at_start;
-    let summary = serde_json::json!({
+    let mut summary = serde_json::json!({
         "role": "proxy",
-        "wall_time_s": wall,
-        "cpu_time_s": cpu,
-        "cpu_share_of_one_core": if wall > 0.0 { cpu / wall } else { 0.0 },
         "master_to_slave": dir_json(Direction::MasterToSlave),
         "slave_to_master": dir_json(Direction::SlaveToMaster),
         "profiles": {
@@ -245,17 +238,11 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<serde_json::Valu
         "master": opts.master.to_string(),
         "slave": opts.slave.to_string(),
     });
+    if let serde_json::Value::Object(m) = &mut summary {
+        meter.record(m);
+    }
     teleop_sim::output::write_json(&opts.out_dir.join("summary.json"), &summary)?;
     Ok(summary)
-}
-
-fn wait_for(start_at: Option<SystemTime>) -> Instant {
-    if let Some(at) = start_at {
-        if let Ok(d) = at.duration_since(SystemTime::now()) {
-            std::thread::sleep(d);
-        }
-    }
-    Instant::now()
 }
 
 /// A receiver thread: stamp, map the send time, apply the impairment rule and the release rule.

@@ -167,23 +167,6 @@ pub enum DecodeError {
     BadTag,
 }
 
-impl DecodeError {
-    /// A short stable name for counters (`summary.json` keys).
-    pub fn reason(&self) -> &'static str {
-        match self {
-            DecodeError::TooShort { .. } | DecodeError::BadLength { .. } => "length",
-            DecodeError::BadMagic { .. } => "magic",
-            DecodeError::BadVersion { .. } => "version",
-            DecodeError::BadKind { .. } => "kind",
-            DecodeError::BadJointCount { .. } => "joint_count",
-            DecodeError::BadFlags { .. } => "flags",
-            DecodeError::NonFinite { .. } => "non_finite",
-            DecodeError::Unauthenticated => "unauthenticated",
-            DecodeError::BadTag => "bad_tag",
-        }
-    }
-}
-
 /// The buffer is too small for the message (a programming error: use [`MAX_DATAGRAM`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("buffer of {len} bytes is too small for a {needed}-byte datagram")]
@@ -395,7 +378,7 @@ mod tests {
     fn rejects_each_bad_field_with_its_reason() {
         let mut b = GOLDEN;
         b[0] = b'X';
-        assert_eq!(decode(&b).map_err(|e| e.reason()), Err("magic"));
+        assert_eq!(decode(&b), Err(DecodeError::BadMagic { found: *b"XLOP" }));
         let mut b = GOLDEN;
         b[4] = 2;
         assert_eq!(decode(&b), Err(DecodeError::BadVersion { found: 2 }));
