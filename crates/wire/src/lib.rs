@@ -494,21 +494,17 @@ mod tests {
         /// bytes rarely pass) never panic, and are either rejected or decode to a valid message.
         #[test]
         fn decoder_total_on_mutated_golden(pos in 0usize..100, val in proptest::prelude::any::<u8>(), cut in 0usize..=100) {
-            let mut buf = [0u8; MAX_DATAGRAM];
-            let n = encode_authenticated(&golden_message(), &golden_key(), &mut buf).expect("fits");
+            let mut original = [0u8; MAX_DATAGRAM];
+            let n = encode_authenticated(&golden_message(), &golden_key(), &mut original).expect("fits");
+            let mut buf = original;
             buf[pos % n] = val;
             let len = cut.min(n);
             if let Ok(m) = decode(&buf[..len]) {
                 proptest::prop_assert!(m.q().iter().chain(m.qd()).all(|x| x.is_finite()));
             }
-            let r = decode_authenticated(&buf[..len], &golden_key());
-            if val != 0 && len == n && buf[pos % n] != 0 {
-                // Any real change to an authenticated datagram must be caught.
-                let mut original = [0u8; MAX_DATAGRAM];
-                encode_authenticated(&golden_message(), &golden_key(), &mut original).expect("fits");
-                if original[pos % n] != val {
-                    proptest::prop_assert!(r.is_err());
-                }
+            // Any real change (or truncation) of an authenticated datagram must be caught.
+            if buf[..len] != original[..n] {
+                proptest::prop_assert!(decode_authenticated(&buf[..len], &golden_key()).is_err());
             }
         }
 
