@@ -9,7 +9,7 @@ use teleop_core::controller::{Controller, Observation};
 use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, Sine, Stops};
 use teleop_core::{
     DelayGain, DelayProfile, PaperController, PaperGains, PdController, PdGains, Phantom, Plant, PlantState, Sensor,
-    SensorConfig, SideName, Vector, WaveController, WaveGains,
+    SensorConfig, SideName, Vector, WaveChannel, WaveController, WaveGains, Exchange,
 };
 
 fn observation(k: usize) -> Observation<3> {
@@ -55,18 +55,21 @@ fn added_controller_ticks(c: &mut Criterion) {
         })
     });
     let gains = WaveGains { delay_gain: DelayGain::Estimated, ..WaveGains::DEFAULT };
-    let mut wave = WaveController::new(SideName::Slave, gains, 0.2, robot, DelayProfile::ZERO, 0.002);
+    let mut wave = WaveController::new(SideName::Slave, gains, 0.2, robot, DelayProfile::ZERO);
+    let Exchange::Wave(link) = wave.exchange() else { unreachable!("a wave controller exchanges waves") };
+    let mut channel = WaveChannel::<3>::new(&link, 0.002);
     let mut seq = 0u64;
-    c.bench_function("wave slave tick (credit + sample_in_use + command + outgoing + update), 3 joints", |b| {
+    c.bench_function("wave slave tick (credit + sample_in_use + channel + command + update + book), 3 joints", |b| {
         b.iter(|| {
             seq += 1;
-            let obs = observation((seq % 1000) as usize);
-            wave.credit(seq, &obs.remote_qd, 0.002);
-            wave.sample_in_use(obs.t, Some(obs.t - 0.3));
+            let raw = observation((seq % 1000) as usize);
+            channel.credit(seq, &raw.remote_qd, 0.002);
+            channel.sample_in_use(raw.t, Some(raw.t - 0.3));
+            let obs = Observation { remote_qd: channel.incoming(raw.t, &raw.remote_qd), ..raw };
             let cmd = wave.command(black_box(&obs));
-            let out = wave.outgoing(&obs);
             wave.update(&obs, black_box(&qdd), 0.002);
-            black_box((cmd, out))
+            channel.book(raw.t, &raw.remote_qd, &cmd.wave);
+            black_box(cmd)
         })
     });
 }

@@ -1,11 +1,17 @@
 //! Controllers behind one interface: the paper's adaptive switched controller (11)-(19), the
-//! baseline of reference [34], P+d ([`crate::pd`]) and wave variables ([`crate::wave`]). More can
-//! be added by implementing [`Controller`]: in this crate, as a variant of [`AnyController`] (enum
-//! dispatch keeps the tick free of allocation and indirection); in another crate, boxed into
-//! [`AnyController::Custom`] (docs/ADD-A-CONTROLLER.md; `crates/example-controller`). The link hooks of the trait (`outgoing`,
-//! `credit`, `credit_through`, `sample_in_use`, `energy`, `sends_wave`) have defaults that fit a
-//! controller which sends its state `(q, qdot)`.
+//! baseline of reference [34], P+d ([`crate::pd`]) and wave variables ([`crate::wave`]).
+//!
+//! A controller is one call per tick ([`Controller::command`], pure) and one state update after
+//! the plant step ([`Controller::update`]); it declares once what it exchanges with the other
+//! side ([`Controller::exchange`]: its state, or waves through a guarded channel). Everything
+//! else about a tick, the order included, belongs to the side ([`crate::side::Side::step`]), so
+//! the simulation and the networked nodes drive every controller the same way.
+//!
+//! The toolkit's controllers are variants of [`AnyController`] (enum dispatch keeps the tick free
+//! of allocation and indirection); a controller from another crate is boxed into
+//! [`AnyController::Custom`] once, when the side is built (docs/ADD-A-CONTROLLER.md).
 
+use crate::exchange::Exchange;
 use crate::math::{sgn, Vector};
 use crate::pd::PdController;
 use crate::robot::Robot;
@@ -19,10 +25,11 @@ pub struct Observation<const N: usize> {
     pub t: f64,
     pub q: Vector<N>,
     pub qd: Vector<N>,
-    /// The delayed remote sample `q_l(t - T_l(t))`, `qdot_l(t - T_l(t))`.
+    /// The delayed remote sample `q_l(t - T_l(t))`.
     pub remote_q: Vector<N>,
-    /// The second field of the remote sample: `qdot_l` for the state controllers, the incoming
-    /// *wave* (sqrt(W) per joint, before the rate gain and the guard) for wave variables.
+    /// The second field of the remote sample as this controller uses it: `qdot_l(t - T_l(t))` for
+    /// a state exchange; for a wave exchange the incoming wave after the channel's rate gain and
+    /// energy guard (sqrt(W) per joint, not a velocity).
     pub remote_qd: Vector<N>,
 }
 
@@ -37,83 +44,57 @@ impl<const N: usize> Observation<N> {
     }
 }
 
-/// A torque command: the generalized torque before the actuator model, and the applied torque
-/// (`|tau| <= tau_M` always).
+/// A torque command: the generalized torque before the actuator model, the applied torque
+/// (`|tau| <= tau_M` always) and, for a controller that exchanges waves, the wave it sends with
+/// its `q` at this tick (zero for a state exchange, which sends its measured `qdot`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Command<const N: usize> {
     pub taubar: Vector<N>,
     pub tau: Vector<N>,
+    pub wave: Vector<N>,
 }
 
-/// The internal state a controller exposes for logging.
+impl<const N: usize> Command<N> {
+    /// A torque command of a state-exchanging controller (no wave).
+    #[inline]
+    pub fn torque(taubar: Vector<N>, tau: Vector<N>) -> Self {
+        Command { taubar, tau, wave: Vector::<N>::zeros() }
+    }
+}
+
+/// Most values a controller can add to the recorded columns ([`Diagnostics::columns`]).
+pub const CONTROLLER_COLUMNS: usize = 4;
+
+/// The internal state a controller exposes for the recorded rows.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Diagnostics {
-    /// Adaptive estimates `w1`, `w2` (0 for controllers without them).
+    /// Adaptive estimates `w1`, `w2` (0 for controllers without them): every run's rows have
+    /// these two columns, so that runs of different controllers line up column by column.
     pub w1: f64,
     pub w2: f64,
     /// Euclidean norm of the filter state `y` (0 without a filter).
     pub y_norm: f64,
+    /// The values of the columns the controller declares for itself, in its declared order (the
+    /// registry entry's column list; unused slots are ignored).
+    pub columns: [f64; CONTROLLER_COLUMNS],
 }
 
-/// Energy accounts of a wave channel at one side, per joint (J): what this side sent, what it
-/// received (after the rate gain and the guard), and its guard's reservoir `R = credited - E_recv`
-/// (`>= 0` with the guard on; negative with it off means the channel created energy).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ChannelEnergy<const N: usize> {
-    /// `E_sent = sum 1/2 w_out^2 dt`.
-    pub sent: Vector<N>,
-    /// `E_recv = sum 1/2 w_in^2 dt`.
-    pub received: Vector<N>,
-    pub reservoir: Vector<N>,
-}
-
-impl<const N: usize> ChannelEnergy<N> {
-    /// `min_i R_i`.
-    pub fn min_reservoir(&self) -> f64 {
-        self.reservoir.min()
-    }
-}
-
-/// A bilateral controller for one side. A tick is `command` (torque from the observation), then
-/// the plant's acceleration under that torque, then `update` (internal state over `dt`).
-///
-/// Controllers that send something other than their state (wave variables) also use the link
-/// hooks: before `command` the caller reports what was received (`credit` or `credit_through`,
-/// `sample_in_use`); after `command`, `outgoing` gives what to send with `q`, from the same
-/// observation. The defaults suit a controller that sends `(q, qdot)`.
+/// A bilateral controller for one side. A tick is `command` (torque, and the outgoing wave for a
+/// wave exchange, from the observation), then the plant's acceleration under that torque, then
+/// `update` (internal state over `dt`). The side calls them in that order and owns everything
+/// around them: the link's bookkeeping, the watchdog's safe state and recovery, the send.
 pub trait Controller<const N: usize> {
-    /// The torque for this tick. Must not change the internal state.
+    /// What this controller exchanges with the other side. Asked once, when the side is built.
+    fn exchange(&self) -> Exchange {
+        Exchange::State
+    }
+    /// The command for this tick. Must not change the internal state.
     fn command(&self, obs: &Observation<N>) -> Command<N>;
     /// Advance the internal state, given the measured acceleration under the torque of `command`.
     fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64);
-    /// Back to the initial state (filter reset; the watchdog's recovery).
+    /// Back to the initial state (the watchdog's recovery).
     fn reset(&mut self);
     fn diagnostics(&self) -> Diagnostics;
-
-    /// The second field of the sample this side sends at this tick, computed (purely) from the
-    /// same observation as `command`. `None`: send the state `(q, qdot)`.
-    fn outgoing(&self, _obs: &Observation<N>) -> Option<Vector<N>> {
-        None
-    }
-    /// True when the controller sends [`Controller::outgoing`] (a wave) rather than `qdot`: the
-    /// side then looks up before it sends (CONTROLLERS.md 2.6) and uses the wave datagram kinds.
-    fn sends_wave(&self) -> bool {
-        false
-    }
-    /// Credit one received sample, once by sequence (the energy guard): its second field and the
-    /// sender's period. Before `command`. Nodes: every accepted datagram.
-    fn credit(&mut self, _seq: u64, _wave: &Vector<N>, _dt_send: f64) {}
-    /// Credit every sample through `seq` from the sender's cumulative sent energy (per joint) up
-    /// to and including that sample. Before `command`. In-process simulation: the newest
-    /// qualifying sample.
-    fn credit_through(&mut self, _seq: u64, _sent_energy: &Vector<N>) {}
-    /// The send time of the sample in use at `t` (`None` before any qualifies). Once per tick,
-    /// before `command`.
-    fn sample_in_use(&mut self, _t: f64, _send_time: Option<f64>) {}
-    /// Passivity diagnostics of a wave channel (`None` for other controllers).
-    fn energy(&self) -> Option<ChannelEnergy<N>> {
-        None
-    }
 }
 
 /// Gains of the paper's controller for one side (Section V; MODEL.md section 4).
@@ -232,7 +213,7 @@ pub fn switching(product: f64, previous: f64) -> f64 {
 impl<const N: usize> Controller<N> for PaperController<N> {
     fn command(&self, obs: &Observation<N>) -> Command<N> {
         let taubar = self.generalized_torque(obs);
-        Command { taubar, tau: saturation::smooth_vec(&taubar, self.tau_max) }
+        Command::torque(taubar, saturation::smooth_vec(&taubar, self.tau_max))
     }
 
     fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64) {
@@ -275,7 +256,7 @@ impl<const N: usize> Controller<N> for PaperController<N> {
 
     fn diagnostics(&self) -> Diagnostics {
         let y_norm = self.y.iter().map(|b| b.norm_squared()).sum::<f64>().sqrt();
-        Diagnostics { w1: self.w1, w2: self.w2, y_norm }
+        Diagnostics { w1: self.w1, w2: self.w2, y_norm, ..Diagnostics::default() }
     }
 }
 
@@ -315,7 +296,7 @@ impl<const N: usize, R: Robot<N>> Controller<N> for BaselineController<N, R> {
         let g = &self.gains;
         let e = obs.error();
         let taubar = self.nominal.gravity(&obs.q) - e.map(|x| g.kp * (g.lambda * x).tanh()) - obs.qd * g.damping;
-        Command { taubar, tau: saturation::clip_vec(&taubar, self.tau_max) }
+        Command::torque(taubar, saturation::clip_vec(&taubar, self.tau_max))
     }
 
     fn update(&mut self, _obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {}
@@ -325,12 +306,6 @@ impl<const N: usize, R: Robot<N>> Controller<N> for BaselineController<N, R> {
     fn diagnostics(&self) -> Diagnostics {
         Diagnostics::default()
     }
-}
-
-/// A damping-only law `tau = P(-K1 qdot)`, for a link in a safe state.
-pub fn damping_only<const N: usize>(qd: &Vector<N>, k1: f64, tau_max: f64) -> Command<N> {
-    let taubar = -qd * k1;
-    Command { taubar, tau: saturation::smooth_vec(&taubar, tau_max) }
 }
 
 /// A controller defined outside this crate, boxed into [`AnyController::Custom`]: any
@@ -390,6 +365,9 @@ macro_rules! dispatch {
 }
 
 impl<const N: usize, R: Robot<N>> Controller<N> for AnyController<N, R> {
+    fn exchange(&self) -> Exchange {
+        dispatch!(self, c => c.exchange())
+    }
     fn command(&self, obs: &Observation<N>) -> Command<N> {
         dispatch!(self, c => c.command(obs))
     }
@@ -401,23 +379,5 @@ impl<const N: usize, R: Robot<N>> Controller<N> for AnyController<N, R> {
     }
     fn diagnostics(&self) -> Diagnostics {
         dispatch!(self, c => c.diagnostics())
-    }
-    fn outgoing(&self, obs: &Observation<N>) -> Option<Vector<N>> {
-        dispatch!(self, c => c.outgoing(obs))
-    }
-    fn sends_wave(&self) -> bool {
-        dispatch!(self, c => c.sends_wave())
-    }
-    fn credit(&mut self, seq: u64, wave: &Vector<N>, dt_send: f64) {
-        dispatch!(self, c => c.credit(seq, wave, dt_send))
-    }
-    fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
-        dispatch!(self, c => c.credit_through(seq, sent_energy))
-    }
-    fn sample_in_use(&mut self, t: f64, send_time: Option<f64>) {
-        dispatch!(self, c => c.sample_in_use(t, send_time))
-    }
-    fn energy(&self) -> Option<ChannelEnergy<N>> {
-        dispatch!(self, c => c.energy())
     }
 }

@@ -23,7 +23,8 @@ pub struct Condition {
 }
 
 impl Condition {
-    fn new(name: impl Into<String>, lhs: f64, relation: &'static str, rhs: f64) -> Condition {
+    /// `lhs relation rhs` (`">"`, `">="`, `"<"`, `"<="`), evaluated.
+    pub fn new(name: impl Into<String>, lhs: f64, relation: &'static str, rhs: f64) -> Condition {
         let holds = match relation {
             ">" => lhs > rhs,
             ">=" => lhs >= rhs,
@@ -93,7 +94,7 @@ pub fn check_baseline(
     g: &BaselineGains,
     tau_max: f64,
     max_gravity: &[f64],
-) -> (&'static str, Vec<Condition>) {
+) -> SideConditions {
     let conditions = max_gravity
         .iter()
         .enumerate()
@@ -106,7 +107,7 @@ pub fn check_baseline(
             )
         })
         .collect();
-    (side, conditions)
+    SideConditions { side, conditions }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -721,5 +722,141 @@ impl std::fmt::Display for WaveReport {
             let why = if g.lambda > 0.0 { "lambda > 0, saturation P" } else { "saturation P" };
             writeln!(out, "verdict: channel {channel}; closed loop not proven ({why})")
         }
+    }
+}
+
+/// [34]'s design rule on one side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SideConditions {
+    pub side: &'static str,
+    pub conditions: Vec<Condition>,
+}
+
+/// What a controller's gain check found: one variant per kind of argument. A controller defined
+/// elsewhere reports its own inequalities ([`GainReport::Conditions`]) or that it has none to
+/// check ([`GainReport::Unchecked`], never proven).
+#[derive(Debug, Clone, PartialEq)]
+pub enum GainReport {
+    /// Theorem 4.1, master then slave.
+    Paper([PaperReport; 2]),
+    /// [34]'s rule `gamma_i + Kp <= tau_M`, master then slave.
+    Baseline([SideConditions; 2]),
+    /// (PD-2) and its discrete-time margin.
+    Pd(PdReport),
+    /// The wave scheme's passivity report.
+    Wave(WaveReport),
+    /// The inequalities of another controller's argument, under a title for the report.
+    Conditions { title: String, conditions: Vec<Condition> },
+    /// A controller without a stability argument: nothing is proven.
+    Unchecked { reason: String },
+}
+
+impl GainReport {
+    /// True when every condition holds (for the paper's controller, a theta exists too; for P+d,
+    /// (PD-2) holds; for the wave scheme, the channel is passive and the margins hold).
+    pub fn proven(&self) -> bool {
+        match self {
+            GainReport::Paper(r) => r.iter().all(PaperReport::proven),
+            GainReport::Baseline(s) => s.iter().all(|s| s.conditions.iter().all(|c| c.holds)),
+            GainReport::Pd(r) => r.proven(),
+            GainReport::Wave(r) => r.passes(),
+            GainReport::Conditions { conditions, .. } => conditions.iter().all(|c| c.holds),
+            GainReport::Unchecked { .. } => false,
+        }
+    }
+
+    /// Every checked inequality of a report that lists them flat (P+d, wave, another
+    /// controller's); the paper's and [34]'s are per side.
+    pub fn flat_conditions(&self) -> &[Condition] {
+        match self {
+            GainReport::Pd(r) => &r.conditions,
+            GainReport::Wave(r) => &r.conditions,
+            GainReport::Conditions { conditions, .. } => conditions,
+            GainReport::Paper(_) | GainReport::Baseline(_) | GainReport::Unchecked { .. } => &[],
+        }
+    }
+
+    /// The conditions that fail, one line each.
+    pub fn failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let line = |c: &Condition| format!("{} ({} {} {} is false)", c.name, c.lhs, c.relation, c.rhs);
+        for c in self.flat_conditions().iter().filter(|c| !c.holds) {
+            out.push(line(c));
+        }
+        match self {
+            GainReport::Wave(w) if w.passivity == ChannelPassivity::NotPassive => out.push(format!(
+                "wave: channel not passive (energy guard off, max dT/dt = {:.3} / {:.3})",
+                w.max_rate_m, w.max_rate_s
+            )),
+            GainReport::Paper(reports) => {
+                for r in reports {
+                    for c in r.conditions.iter().filter(|c| !c.holds) {
+                        out.push(format!("{}: {}", r.side, line(c)));
+                    }
+                    if r.theta_interval.is_none() {
+                        out.push(format!("{}: no theta > 0 satisfies Theorem 4.1's conditions (20)", r.side));
+                    }
+                }
+            }
+            GainReport::Baseline(sides) => {
+                for s in sides {
+                    for c in s.conditions.iter().filter(|c| !c.holds) {
+                        out.push(format!("{}: {}", s.side, line(c)));
+                    }
+                }
+            }
+            GainReport::Unchecked { reason } => out.push(reason.clone()),
+            _ => {}
+        }
+        out
+    }
+}
+
+/// A human-readable report of every condition with its numbers (`teleop check-gains`).
+impl std::fmt::Display for GainReport {
+    fn fmt(&self, s: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let line = |s: &mut std::fmt::Formatter<'_>, c: &Condition| {
+            writeln!(
+                s,
+                "  [{}] {:<84} {:>12.6} {:<2} {:<12.6}",
+                if c.holds { " ok " } else { "FAIL" },
+                c.name,
+                c.lhs,
+                c.relation,
+                c.rhs
+            )
+        };
+        match self {
+            GainReport::Paper(reports) => {
+                for r in reports {
+                    writeln!(s, "Theorem 4.1 (20), {} side:", r.side)?;
+                    for c in &r.conditions {
+                        line(s, c)?;
+                    }
+                    match r.theta_interval {
+                        Some((lo, hi)) => writeln!(s, "  feasible theta: ({lo}, {hi:.6})")?,
+                        None => writeln!(s, "  feasible theta: empty (not proven stable)")?,
+                    }
+                }
+            }
+            GainReport::Baseline(sides) => {
+                for side in sides {
+                    writeln!(s, "[34] design rule gamma_i + Kp <= tau_M, {} side:", side.side)?;
+                    for c in &side.conditions {
+                        line(s, c)?;
+                    }
+                }
+            }
+            GainReport::Pd(r) => write!(s, "{r}")?,
+            GainReport::Wave(r) => write!(s, "{r}")?,
+            GainReport::Conditions { title, conditions } => {
+                writeln!(s, "{title}:")?;
+                for c in conditions {
+                    line(s, c)?;
+                }
+            }
+            GainReport::Unchecked { reason } => writeln!(s, "not checked: {reason}")?,
+        }
+        writeln!(s, "{}", if self.proven() { "all conditions hold" } else { "some conditions FAIL" })
     }
 }

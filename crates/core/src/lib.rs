@@ -9,10 +9,11 @@
 //! the numeric contract.
 //!
 //! Guarantees: no I/O, no clock reads (time is always an argument), and no heap allocation inside
-//! [`side::Side::tick`], [`plant::Plant::step`] or a controller's `command`/`update`.
+//! [`side::Side::step`], [`plant::Plant::step`] or a controller's `command`/`update`.
 
 pub mod controller;
 pub mod delay;
+pub mod exchange;
 pub mod gains;
 pub mod math;
 pub mod metrics;
@@ -25,10 +26,9 @@ pub mod sensor;
 pub mod side;
 pub mod wave;
 
-pub use controller::{
-    AnyController, BaselineController, BaselineGains, ChannelEnergy, Controller, PaperController, PaperGains,
-};
+pub use controller::{AnyController, BaselineController, BaselineGains, Command, Controller, PaperController, PaperGains};
 pub use delay::{DelayLine, DelayProfile};
+pub use exchange::{Channel, ChannelEnergy, Exchange, ExchangeKind};
 pub use math::{Matrix, Vector};
 pub use metrics::{Accumulator, TorqueStats};
 pub use pd::{PdController, PdGains};
@@ -36,5 +36,5 @@ pub use planar::PlanarArm;
 pub use plant::{Plant, PlantConfig, PlantState};
 pub use robot::{Phantom, Robot};
 pub use sensor::{Sensor, SensorConfig};
-pub use side::{JointSample, Side, SideName, TickRecord};
-pub use wave::{DelayGain, WaveController, WaveGains, WaveReceiver};
+pub use side::{Drive, JointSample, Remote, Side, SideName, Step, TickRecord};
+pub use wave::{DelayGain, WaveChannel, WaveController, WaveGains, WaveLink, WaveReceiver};

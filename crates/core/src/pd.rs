@@ -11,7 +11,7 @@
 use crate::controller::{Command, Controller, Diagnostics, Observation};
 use crate::math::Vector;
 use crate::robot::Robot;
-use crate::saturation;
+use crate::saturation::actuate;
 
 /// Gains of P+d for one side, per joint: `K` (Nm/rad) and the damping `B` (Nm s/rad).
 ///
@@ -56,14 +56,6 @@ impl<const N: usize, R: Robot<N>> PdController<N, R> {
         let e = obs.error();
         Vector::<N>::from_fn(|i, _| ghat[i] - self.gains.k[i] * e[i] - self.gains.b[i] * obs.qd[i])
     }
-}
-
-/// The actuator stage of CONTROLLERS.md section 0 for a physical desired torque:
-/// `taubar = tau_des / tau_M`, `tau = clip(P(taubar))`. Scaled so that `dtau / dtau_des = 1` at 0.
-#[inline]
-pub fn actuate<const N: usize>(tau_des: &Vector<N>, tau_max: f64) -> Command<N> {
-    let taubar = tau_des / tau_max;
-    Command { taubar, tau: saturation::smooth_vec(&taubar, tau_max) }
 }
 
 impl<const N: usize, R: Robot<N>> Controller<N> for PdController<N, R> {

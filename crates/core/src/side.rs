@@ -1,8 +1,10 @@
 //! One side's tick: the pure function shared by the in-process simulation and the networked
-//! nodes (MODEL.md section 4, the order of operations). Only where the remote sample comes from
-//! and who keeps time differ between them.
+//! nodes ([`Side::step`], docs/MODEL.md section 4, the order of operations). Only where the remote
+//! sample comes from, who keeps time, and whether a watchdog may override the controller differ
+//! between them.
 
 use crate::controller::{AnyController, Command, Controller, Diagnostics, Observation};
+use crate::exchange::{Channel, ChannelEnergy, ExchangeKind};
 use crate::math::Vector;
 use crate::plant::{Plant, PlantError, PlantState};
 use crate::robot::Robot;
@@ -63,20 +65,66 @@ pub struct TickRecord<const N: usize> {
     pub diagnostics: Diagnostics,
 }
 
-/// A side: plant, controller, the tick period and, optionally, a sensor model.
+/// The remote sample a side uses at a tick, as its runner found it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Remote<const N: usize> {
+    /// The sample in use (the other side's placeholder before any qualifies,
+    /// [`ExchangeKind::placeholder`]).
+    pub sample: JointSample<N>,
+    /// Its send time on the sender's clock (s); `None` before any sample qualifies.
+    pub send_time: Option<f64>,
+}
+
+impl<const N: usize> Remote<N> {
+    pub fn new(sample: JointSample<N>, send_time: Option<f64>) -> Self {
+        Remote { sample, send_time }
+    }
+}
+
+/// Who drives the actuators at a tick: the controller, a given safe command, or a ramp from the
+/// safe command back to the controller's (a link watchdog's states; the simulation always runs
+/// [`Drive::Control`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Drive<const N: usize> {
+    /// The controller's command.
+    Control,
+    /// `safe` instead of the controller's command; the controller is neither asked nor updated,
+    /// and a wave exchange sends a zero wave.
+    Safe(Command<N>),
+    /// `tau = alpha tau_controller + (1 - alpha) safe.tau` (`alpha` clamped to `[0, 1]`); the
+    /// controller runs and updates as under [`Drive::Control`]. With `reset`, the controller and
+    /// the channel's rate estimate start again first (the first tick of a recovery).
+    Recover { alpha: f64, reset: bool, safe: Command<N> },
+}
+
+/// What [`Side::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step<const N: usize> {
+    pub record: TickRecord<N>,
+    /// What this side sends stamped with the tick's time: its measured `(q, qdot)` at the start
+    /// of the tick for a state exchange; `(q, outgoing wave)` for a wave exchange (a zero wave
+    /// under [`Drive::Safe`]).
+    pub sent: JointSample<N>,
+}
+
+/// A side: plant, controller, its half of the link, the tick period and, optionally, a sensor
+/// model.
 #[derive(Debug, Clone)]
 pub struct Side<const N: usize, R> {
     pub plant: Plant<N, R>,
-    pub controller: AnyController<N, R>,
+    controller: AnyController<N, R>,
+    channel: Channel<N>,
     pub dt: f64,
-    /// What the side sees of its own plant (MODEL.md section 1.6); `None`: the exact state and
-    /// acceleration (perfect sensors).
+    /// What the side sees of its own plant (docs/MODEL.md section 1.6); `None`: the exact state
+    /// and acceleration (perfect sensors).
     sensor: Option<Sensor<N>>,
 }
 
 impl<const N: usize, R: Robot<N>> Side<N, R> {
+    /// A side; its channel is built from what the controller exchanges.
     pub fn new(plant: Plant<N, R>, controller: AnyController<N, R>, dt: f64) -> Self {
-        Side { plant, controller, dt, sensor: None }
+        let channel = Channel::new(&controller.exchange(), dt);
+        Side { plant, controller, channel, dt, sensor: None }
     }
 
     /// This side with a sensor model: from now on its controller and its samples see the
@@ -88,17 +136,51 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         self
     }
 
+    pub fn controller(&self) -> &AnyController<N, R> {
+        &self.controller
+    }
+
+    /// The side's half of the link.
+    pub fn channel(&self) -> &Channel<N> {
+        &self.channel
+    }
+
+    /// What this side exchanges with the other.
+    pub fn exchange(&self) -> ExchangeKind {
+        self.channel.kind()
+    }
+
+    /// The wave channel's energy accounts (`None` for a state exchange).
+    pub fn channel_energy(&self) -> Option<ChannelEnergy<N>> {
+        self.channel.energy()
+    }
+
     /// The sensor model, if the side has one.
     pub fn sensor(&self) -> Option<&Sensor<N>> {
         self.sensor.as_ref()
     }
 
-    /// The sample this side sends at the start of the tick: its state as measured.
+    /// This side's state as measured (what a state exchange sends at the start of the tick).
     pub fn sample(&self) -> JointSample<N> {
         match &self.sensor {
             None => JointSample::of(&self.plant.state),
             Some(s) => JointSample { q: s.q(), qd: s.qd() },
         }
+    }
+
+    /// One received sample, once by sequence, with the sender's period: a wave channel's energy
+    /// guard is credited with its wave (a no-op for a state exchange). A node calls it for every
+    /// accepted fresh datagram, before the tick.
+    pub fn credit(&mut self, seq: u64, sample: &JointSample<N>, dt_send: f64) {
+        self.channel.credit(seq, &sample.qd, dt_send);
+    }
+
+    /// Every sample through `seq` at once, from the sender's cumulative sent energy through it (a
+    /// no-op for a state exchange). The simulation, which knows that energy exactly, calls it with
+    /// the newest qualifying sample, before the tick. Use one of the two crediting methods per
+    /// side, not both.
+    pub fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
+        self.channel.credit_through(seq, sent_energy);
     }
 
     /// Step the plant over one period at `t` with a held torque and no control (a node's coasting
@@ -111,99 +193,61 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         Ok(qdd)
     }
 
-    /// The second field of what this side sends at `t` with its `q` (a wave controller's
-    /// outgoing wave), from the same observation [`Side::tick`] will use; `None` for a controller
-    /// that sends its state (then send [`Side::sample`]). Pure: call it before `tick` with the same
-    /// `t` and `remote`, and send `(q, outgoing)` stamped `t` after the tick (CONTROLLERS.md 2.6).
-    pub fn outgoing(&self, t: f64, remote: &JointSample<N>) -> Option<Vector<N>> {
-        let (_, obs) = self.observe(t, remote);
-        self.controller.outgoing(&obs)
-    }
-
-    /// One tick at `t` with the delayed remote sample: error, torque, acceleration, controller
-    /// update, then the plant over `dt`. Allocates nothing.
-    pub fn tick(&mut self, t: f64, remote: &JointSample<N>) -> Result<TickRecord<N>, PlantError> {
-        let (state, obs) = self.observe(t, remote);
-        let command = self.controller.command(&obs);
-        self.apply(t, state, &obs, command, true)
-    }
-
-    /// A tick with a given command instead of the controller's (a link watchdog's damping-only
-    /// safe state); the controller's state is left untouched.
-    pub fn tick_with(
-        &mut self,
-        t: f64,
-        remote: &JointSample<N>,
-        command: Command<N>,
-    ) -> Result<TickRecord<N>, PlantError> {
-        let (state, obs) = self.observe(t, remote);
-        self.apply(t, state, &obs, command, false)
-    }
-
-    /// A tick whose applied torque blends the controller's with `other` (a watchdog's ramp back
-    /// from the safe state): `tau = alpha tau_controller + (1 - alpha) other.tau`, `alpha` in
-    /// `[0, 1]`. The controller runs and updates as in [`Side::tick`].
-    pub fn tick_blended(
-        &mut self,
-        t: f64,
-        remote: &JointSample<N>,
-        other: &Command<N>,
-        alpha: f64,
-    ) -> Result<TickRecord<N>, PlantError> {
-        let (state, obs) = self.observe(t, remote);
-        let own = self.controller.command(&obs);
-        let a = alpha.clamp(0.0, 1.0);
-        let command = Command { taubar: own.taubar, tau: own.tau * a + other.tau * (1.0 - a) };
-        self.apply(t, state, &obs, command, true)
-    }
-
-    fn observe(&self, t: f64, remote: &JointSample<N>) -> (PlantState<N>, Observation<N>) {
-        let s = self.plant.state;
+    /// One tick at `t`, in the one order every runner uses (docs/MODEL.md section 4,
+    /// docs/CONTROLLERS.md 2.6):
+    ///
+    /// 1. the channel learns the send time of the sample in use (a wave's estimated rate gain);
+    /// 2. on the first tick of a recovery, the controller and the channel's rate estimate reset;
+    /// 3. the observation: own state as measured, the remote sample, its second field shaped by
+    ///    the channel (a wave's rate gain and energy guard);
+    /// 4. the controller's command (pure), unless the drive is safe;
+    /// 5. the applied torque: the command, the safe one, or the recovery's blend;
+    /// 6. what is sent, stamped `t`: the measured state, or `q` with the outgoing wave;
+    /// 7. the plant over `dt` (its acceleration at `t` under the applied torque), then the
+    ///    controller's update and the channel's books (not while safe), then the sensors sample.
+    ///
+    /// Allocates nothing.
+    pub fn step(&mut self, t: f64, remote: &Remote<N>, drive: Drive<N>) -> Result<Step<N>, PlantError> {
+        self.channel.sample_in_use(t, remote.send_time);
+        if let Drive::Recover { reset: true, .. } = drive {
+            self.controller.reset();
+            self.channel.reset();
+        }
+        let state = self.plant.state;
         let own = self.sample();
-        (s, Observation { t, q: own.q, qd: own.qd, remote_q: remote.q, remote_qd: remote.qd })
-    }
-
-    /// Apply `command` over the tick. The plant's step returns the acceleration at `t_k` under
-    /// this torque (MODEL.md section 4 step 3); the controller's update does not touch the plant,
-    /// so stepping first keeps the order. With a sensor model the controller's update gets the
-    /// sensors' acceleration estimate at `t_k` instead (the record keeps the plant's), and the
-    /// sensors then sample the state at `t_k + dt`.
-    fn apply(
-        &mut self,
-        t: f64,
-        state: PlantState<N>,
-        obs: &Observation<N>,
-        command: Command<N>,
-        update_controller: bool,
-    ) -> Result<TickRecord<N>, PlantError> {
+        let seen = self.channel.incoming(t, &remote.sample.qd);
+        let obs = Observation { t, q: own.q, qd: own.qd, remote_q: remote.sample.q, remote_qd: seen };
+        let (command, update) = match drive {
+            Drive::Control => (self.controller.command(&obs), true),
+            Drive::Safe(safe) => (Command { wave: Vector::<N>::zeros(), ..safe }, false),
+            Drive::Recover { alpha, safe, .. } => {
+                let c = self.controller.command(&obs);
+                let a = alpha.clamp(0.0, 1.0);
+                (Command { tau: c.tau * a + safe.tau * (1.0 - a), ..c }, true)
+            }
+        };
+        let sent = match self.channel.kind() {
+            ExchangeKind::State => own,
+            ExchangeKind::Wave => JointSample { q: own.q, qd: command.wave },
+        };
         let qdd = self.plant.step(t, &command.tau, self.dt)?;
-        let record = self.record(t, state, obs, command, qdd);
-        let qdd_seen = self.sensor.as_ref().map_or(qdd, |s| s.qdd());
-        if update_controller {
-            self.controller.update(obs, &qdd_seen, self.dt);
-        }
-        if let Some(s) = &mut self.sensor {
-            s.measure(&self.plant.state.q);
-        }
-        Ok(record)
-    }
-
-    fn record(
-        &self,
-        t: f64,
-        state: PlantState<N>,
-        obs: &Observation<N>,
-        command: Command<N>,
-        qdd: Vector<N>,
-    ) -> TickRecord<N> {
-        TickRecord {
+        let record = TickRecord {
             t,
             state,
-            remote: JointSample { q: obs.remote_q, qd: obs.remote_qd },
+            remote: remote.sample,
             command,
             error: obs.error(),
             qdd,
             diagnostics: self.controller.diagnostics(),
+        };
+        if update {
+            let qdd_seen = self.sensor.as_ref().map_or(qdd, |s| s.qdd());
+            self.controller.update(&obs, &qdd_seen, self.dt);
+            self.channel.book(t, &remote.sample.qd, &command.wave);
         }
+        if let Some(s) = &mut self.sensor {
+            s.measure(&self.plant.state.q);
+        }
+        Ok(Step { record, sent })
     }
 }

@@ -15,21 +15,18 @@
 //! the reservoir of the energy guard, `E_recv`) is [`WaveReceiver`]; [`WaveController`] adds the
 //! local port (master: `tau_c`; slave: the PD element with the reference `q_sd`) and `E_sent`.
 //!
-//! One tick (CONTROLLERS.md 2.6), the look-up-then-send order:
-//!
-//! 1. the caller looks up the newest qualifying sample (sent at `t_{k-1}` or earlier), credits the
-//!    samples newly passed ([`Controller::credit`] per received sample, or
-//!    [`Controller::credit_through`] with the sender's cumulative energy), and names the send time
-//!    of the sample in use ([`Controller::sample_in_use`]);
-//! 2. [`Controller::command`] (pure) and [`Controller::outgoing`] (pure, same observation);
-//! 3. the plant step, then [`Controller::update`]: reservoir drawn, `E_sent`, `E_recv`, `q_sd`;
-//! 4. the caller sends `(q, outgoing)` stamped `t_k`.
+//! The receiving half of the channel belongs to the side, not to the controller: the controller
+//! declares it ([`Controller::exchange`] gives [`Exchange::Wave`] with a [`WaveLink`]) and the
+//! side keeps the [`WaveChannel`] built from it, credits what arrives, shapes the incoming wave
+//! before the controller sees it and books what is sent (the order is
+//! [`crate::side::Side::step`]'s, docs/CONTROLLERS.md 2.6).
 
-use crate::controller::{ChannelEnergy, Command, Controller, Diagnostics, Observation};
+use crate::controller::{Command, Controller, Diagnostics, Observation};
 use crate::delay::DelayProfile;
+use crate::exchange::{ChannelEnergy, Exchange};
 use crate::math::Vector;
-use crate::pd::actuate;
 use crate::robot::Robot;
+use crate::saturation::actuate;
 use crate::side::SideName;
 
 /// How the receiver scales the incoming wave for the delay's rate (CONTROLLERS.md 2.2).
@@ -361,9 +358,8 @@ pub fn slave_port<const N: usize>(
 /// Everything one tick of [`WaveController`] computes from an observation (pure).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WaveTick<const N: usize> {
-    /// The rate gain `f` at this tick.
-    pub f: f64,
-    /// The incoming wave after `f` and the guard (`v_m` on the master, `u_s` on the slave).
+    /// The incoming wave after the channel's rate gain and guard (`v_m` on the master, `u_s` on
+    /// the slave): the observation's `remote_qd`.
     pub incoming: Vector<N>,
     /// The outgoing wave (`u_m` on the master, `v_s` on the slave).
     pub outgoing: Vector<N>,
@@ -379,35 +375,31 @@ pub struct WaveTick<const N: usize> {
     pub reference: Vector<N>,
 }
 
-/// The wave-variable controller of one side: local port, the receiving half of the channel and
-/// the sent-energy account.
-///
-/// State: the [`WaveReceiver`] (credits, last credited sequence, send-time ring, `E_recv`),
-/// `E_sent`, and on the slave the reference `q_sd` (`None` until the first update, when it starts
-/// at the observed `q_s`).
+/// What a wave controller asks of the side's channel: how the incoming wave is scaled for the
+/// delay's rate, and whether the energy guard is on.
 #[derive(Debug, Clone, PartialEq)]
-pub struct WaveController<const N: usize, R> {
-    pub role: SideName,
-    pub gains: WaveGains,
-    pub tau_max: f64,
-    pub nominal: R,
-    receiver: WaveReceiver<N>,
-    sent: Vector<N>,
-    reference: Option<Vector<N>>,
+pub struct WaveLink {
+    pub mode: DelayGain,
+    pub f_max: f64,
+    pub guard: bool,
+    /// The profile of the direction the side receives (used in [`DelayGain::Profile`] mode only).
+    pub incoming: DelayProfile,
 }
 
-impl<const N: usize, R: Robot<N>> WaveController<N, R> {
-    /// `incoming`: the profile of the direction this side *receives* (the master: slave-to-master
-    /// `T_s`; the slave: `T_m`), used by [`DelayGain::Profile`]. `dt`: this side's tick period.
-    pub fn new(role: SideName, gains: WaveGains, tau_max: f64, nominal: R, incoming: DelayProfile, dt: f64) -> Self {
-        WaveController {
-            role,
-            gains,
-            tau_max,
-            nominal,
-            receiver: WaveReceiver::new(gains.delay_gain, gains.f_max, gains.guard, dt, incoming),
+/// The receiving half of a wave channel and the sent-energy account of one side: what
+/// [`crate::side::Side`] keeps for a controller that exchanges waves. No method allocates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaveChannel<const N: usize> {
+    receiver: WaveReceiver<N>,
+    sent: Vector<N>,
+}
+
+impl<const N: usize> WaveChannel<N> {
+    /// The channel of `link` for a side ticking every `dt` seconds.
+    pub fn new(link: &WaveLink, dt: f64) -> Self {
+        WaveChannel {
+            receiver: WaveReceiver::new(link.mode, link.f_max, link.guard, dt, link.incoming.clone()),
             sent: Vector::<N>::zeros(),
-            reference: None,
         }
     }
 
@@ -415,27 +407,93 @@ impl<const N: usize, R: Robot<N>> WaveController<N, R> {
         &self.receiver
     }
 
+    /// See [`WaveReceiver::credit`].
+    pub fn credit(&mut self, seq: u64, wave: &Vector<N>, dt_send: f64) {
+        self.receiver.credit(seq, wave, dt_send);
+    }
+
+    /// See [`WaveReceiver::credit_through`].
+    pub fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
+        self.receiver.credit_through(seq, sent_energy);
+    }
+
+    /// See [`WaveReceiver::sample_in_use`].
+    pub fn sample_in_use(&mut self, t: f64, send_time: Option<f64>) {
+        self.receiver.sample_in_use(t, send_time);
+    }
+
+    /// The wave the controller sees at `t` for the incoming `wave` (rate gain, then guard). Pure.
+    pub fn incoming(&self, t: f64, wave: &Vector<N>) -> Vector<N> {
+        self.receiver.output(t, wave)
+    }
+
+    /// After a tick whose controller used the incoming `wave` and sent `outgoing`: draw the used
+    /// wave's energy from the reservoir (`E_recv`) and add the outgoing wave's to `E_sent`.
+    pub fn book(&mut self, t: f64, wave: &Vector<N>, outgoing: &Vector<N>) {
+        self.receiver.consume(t, wave);
+        let period = self.receiver.dt;
+        for i in 0..N {
+            self.sent[i] += 0.5 * outgoing[i] * outgoing[i] * period;
+        }
+    }
+
+    /// The watchdog's recovery: the estimated rate gain forgets its history (`f = 1` for `N`
+    /// ticks). The accounts stay (credits by sequence, reservoir, `E_sent`, `E_recv`): they
+    /// describe the session's channel, and forgetting the last credited sequence could credit a
+    /// sample twice.
+    pub fn reset(&mut self) {
+        self.receiver.reset_estimator();
+    }
+
+    /// `E_sent` per joint (J): `sum 1/2 w_out^2 dt` over the ticks booked so far.
+    pub fn sent(&self) -> Vector<N> {
+        self.sent
+    }
+
+    /// The channel's energy accounts.
+    pub fn energy(&self) -> ChannelEnergy<N> {
+        ChannelEnergy { sent: self.sent, received: self.receiver.received(), reservoir: self.receiver.reservoir() }
+    }
+}
+
+/// The wave-variable controller of one side: the local port (master: `tau_c`; slave: the PD
+/// element with the reference `q_sd`). The channel it declares ([`WaveLink`]) is the side's.
+///
+/// State: on the slave the reference `q_sd` (`None` until the first update, when it starts at the
+/// observed `q_s`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaveController<const N: usize, R> {
+    pub role: SideName,
+    pub gains: WaveGains,
+    pub tau_max: f64,
+    pub nominal: R,
+    link: WaveLink,
+    reference: Option<Vector<N>>,
+}
+
+impl<const N: usize, R: Robot<N>> WaveController<N, R> {
+    /// `incoming`: the profile of the direction this side *receives* (the master: slave-to-master
+    /// `T_s`; the slave: `T_m`), used by [`DelayGain::Profile`].
+    pub fn new(role: SideName, gains: WaveGains, tau_max: f64, nominal: R, incoming: DelayProfile) -> Self {
+        let link = WaveLink { mode: gains.delay_gain, f_max: gains.f_max, guard: gains.guard, incoming };
+        WaveController { role, gains, tau_max, nominal, link, reference: None }
+    }
+
     /// The slave's reference `q_sd` (`None` on the master and before the first update).
     pub fn reference(&self) -> Option<Vector<N>> {
         self.reference
     }
 
-    /// `E_sent` per joint (J): `sum 1/2 w_out^2 dt` over the ticks updated so far.
-    pub fn sent(&self) -> Vector<N> {
-        self.sent
-    }
-
-    /// The tick's numbers, from the observation and the current state (pure).
+    /// The tick's numbers, from the observation (whose `remote_qd` is the shaped incoming wave)
+    /// and the current state (pure).
     pub fn evaluate(&self, obs: &Observation<N>) -> WaveTick<N> {
         let g = &self.gains;
-        let f = self.receiver.gain(obs.t);
-        let incoming = self.receiver.output(obs.t, &obs.remote_qd);
+        let incoming = obs.remote_qd;
         let ghat = self.nominal.gravity(&obs.q);
         match self.role {
             SideName::Master => {
                 let p = master_port(g.b, &obs.qd, &incoming);
                 WaveTick {
-                    f,
                     incoming,
                     outgoing: p.u,
                     effort: p.tau_c,
@@ -447,72 +505,39 @@ impl<const N: usize, R: Robot<N>> WaveController<N, R> {
             SideName::Slave => {
                 let reference = self.reference.unwrap_or(obs.q);
                 let p = slave_port(g.b, g.k_l, g.b_l, &incoming, &obs.qd, &(reference - obs.q));
-                WaveTick { f, incoming, outgoing: p.v, effort: p.force, flow: p.xd, tau_des: ghat + p.force, reference }
+                WaveTick { incoming, outgoing: p.v, effort: p.force, flow: p.xd, tau_des: ghat + p.force, reference }
             }
         }
     }
 }
 
 impl<const N: usize, R: Robot<N>> Controller<N> for WaveController<N, R> {
-    fn command(&self, obs: &Observation<N>) -> Command<N> {
-        actuate(&self.evaluate(obs).tau_des, self.tau_max)
+    fn exchange(&self) -> Exchange {
+        Exchange::Wave(self.link.clone())
     }
 
-    /// Draws the used wave's energy from the reservoir (`E_recv`), adds the outgoing wave's to
-    /// `E_sent` (both with the side's period given at construction), and on the slave moves the
-    /// reference: `q_sd += dt (xd_sd + lambda (q_m^d - q_sd))`, `q_m^d = obs.remote_q`.
-    fn update(&mut self, obs: &Observation<N>, _qdd: &Vector<N>, dt: f64) {
+    fn command(&self, obs: &Observation<N>) -> Command<N> {
         let tick = self.evaluate(obs);
-        self.receiver.consume(obs.t, &obs.remote_qd);
-        let period = self.receiver.dt;
-        for i in 0..N {
-            self.sent[i] += 0.5 * tick.outgoing[i] * tick.outgoing[i] * period;
-        }
+        Command { wave: tick.outgoing, ..actuate(&tick.tau_des, self.tau_max) }
+    }
+
+    /// On the slave, moves the reference: `q_sd += dt (xd_sd + lambda (q_m^d - q_sd))`,
+    /// `q_m^d = obs.remote_q`. The master's port keeps no state.
+    fn update(&mut self, obs: &Observation<N>, _qdd: &Vector<N>, dt: f64) {
         if self.role == SideName::Slave {
+            let tick = self.evaluate(obs);
             let r = tick.reference;
             self.reference = Some(r + (tick.flow + (obs.remote_q - r) * self.gains.lambda) * dt);
         }
     }
 
-    /// The watchdog's recovery: local state only. The slave's `q_sd` restarts at the next observed
-    /// `q_s` (no spring offset, bumpless) and the estimated rate gain forgets its history (`f = 1`
-    /// for `N` ticks). The channel accounts stay (credits by sequence, reservoir, `E_sent`,
-    /// `E_recv`): they describe the session's channel, and forgetting the last credited sequence
-    /// could credit a sample twice.
+    /// The watchdog's recovery: the slave's `q_sd` restarts at the next observed `q_s` (no spring
+    /// offset, bumpless). (The side's channel forgets its rate history at the same time.)
     fn reset(&mut self) {
         self.reference = None;
-        self.receiver.reset_estimator();
     }
 
     fn diagnostics(&self) -> Diagnostics {
         Diagnostics::default()
-    }
-
-    fn outgoing(&self, obs: &Observation<N>) -> Option<Vector<N>> {
-        Some(self.evaluate(obs).outgoing)
-    }
-
-    fn sends_wave(&self) -> bool {
-        true
-    }
-
-    fn credit(&mut self, seq: u64, wave: &Vector<N>, dt_send: f64) {
-        self.receiver.credit(seq, wave, dt_send);
-    }
-
-    fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
-        self.receiver.credit_through(seq, sent_energy);
-    }
-
-    fn sample_in_use(&mut self, t: f64, send_time: Option<f64>) {
-        self.receiver.sample_in_use(t, send_time);
-    }
-
-    fn energy(&self) -> Option<ChannelEnergy<N>> {
-        Some(ChannelEnergy {
-            sent: self.sent,
-            received: self.receiver.received(),
-            reservoir: self.receiver.reservoir(),
-        })
     }
 }

@@ -1,8 +1,9 @@
 //! Controllers (MODEL.md sections 4 and 5) and the gain checks of Theorem 4.1 and [34].
 
 use proptest::prelude::*;
-use teleop_core::controller::{damping_only, switching, Observation};
-use teleop_core::gains::{check_baseline, check_paper};
+use teleop_core::controller::{switching, Observation};
+use teleop_core::saturation::actuate;
+use teleop_core::gains::{check_baseline, check_paper, SideConditions};
 use teleop_core::math::Vector;
 use teleop_core::plant::{Exogenous, Friction, PlantConfig};
 use teleop_core::saturation::smooth;
@@ -304,14 +305,17 @@ fn baseline_controller_law() {
     assert_eq!((d.w1, d.w2, d.y_norm), (0.0, 0.0, 0.0));
 }
 
+/// The actuator stage every physical-torque law shares (P+d, wave, the safe state's damping):
+/// `taubar = tau_des / tau_M`, `tau = clip(P(taubar))`, no wave.
 #[test]
-fn damping_only_law() {
-    let qd = Vector::<3>::new(1.0, -30.0, 0.0);
-    let cmd = damping_only(&qd, 0.4, TAU_M);
+fn actuator_stage_of_a_physical_torque() {
+    let tau_des = Vector::<3>::new(0.01, -6.0, 0.0);
+    let cmd = actuate(&tau_des, TAU_M);
     for i in 0..3 {
-        assert_eq!(cmd.taubar[i], -0.4 * qd[i]);
-        assert_eq!(cmd.tau[i], smooth(-0.4 * qd[i], TAU_M));
+        assert_eq!(cmd.taubar[i], tau_des[i] / TAU_M);
+        assert_eq!(cmd.tau[i], smooth(tau_des[i] / TAU_M, TAU_M));
     }
+    assert!(cmd.tau[1] >= -TAU_M && cmd.wave == Vector::<3>::zeros());
 }
 
 #[test]
@@ -337,7 +341,7 @@ fn side_tick_follows_the_order_of_operations() {
     let remote = teleop_core::JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::new(0.1, -0.2, 0.05) };
     for k in 0..200 {
         let t = k as f64 * DT;
-        let rec = side.tick(t, &remote).unwrap();
+        let rec = side.step(t, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control).map(|s| s.record).unwrap();
         let obs = Observation { t, q: plant.state.q, qd: plant.state.qd, remote_q: remote.q, remote_qd: remote.qd };
         let cmd = c.command(&obs);
         let qdd = plant.acceleration(t, &cmd.tau).unwrap();
@@ -422,13 +426,13 @@ fn paper_gain_check_failures() {
 #[test]
 fn baseline_design_rule() {
     let gamma = Phantom::default().max_gravity_torque();
-    let (_, ok) = check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
+    let SideConditions { conditions: ok, .. } = check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
     assert_eq!(ok.len(), 3);
     assert!(ok.iter().all(|c| c.holds), "Kp = 0.12 must pass: {ok:?}");
     let worst = ok.iter().map(|c| c.lhs).fold(0.0, f64::max);
     assert!((worst - (0.073755 + 0.12)).abs() < 1e-5, "largest gamma + Kp = {worst}");
     let g = BaselineGains { kp: 0.13, ..BaselineGains::DEFAULT };
-    let (_, bad) = check_baseline("slave", &g, TAU_M, gamma.as_slice());
+    let SideConditions { conditions: bad, .. } = check_baseline("slave", &g, TAU_M, gamma.as_slice());
     assert!(!bad.iter().all(|c| c.holds), "Kp = 0.13 must fail: {bad:?}");
     assert!(bad[0].holds && bad[1].holds && !bad[2].holds, "only joint 3 (gamma 0.0738) breaks: {bad:?}");
 }

@@ -11,12 +11,15 @@ use teleop_core::gains::{check_wave, ChannelPassivity, InertiaBound};
 use teleop_core::math::Vector;
 use teleop_core::plant::PlantConfig;
 use teleop_core::wave::{delay_rate, master_port, slave_port, DelayGain, WaveReceiver};
-use teleop_core::{AnyController, DelayLine, DelayProfile, Phantom, SideName, WaveController, WaveGains};
+use teleop_core::{
+    AnyController, DelayLine, DelayProfile, Exchange, ExchangeKind, Phantom, SideName, WaveChannel, WaveController,
+    WaveGains,
+};
 
 type V3 = Vector<3>;
 
 fn wave(role: SideName, gains: WaveGains, robot: Phantom, incoming: &DelayProfile) -> AnyController<3, Phantom> {
-    AnyController::Wave(WaveController::new(role, gains, TAU_M, robot, incoming.clone(), DT))
+    AnyController::Wave(WaveController::new(role, gains, TAU_M, robot, incoming.clone()))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -39,7 +42,7 @@ fn wave_pair(
 }
 
 fn energy(s: &teleop_core::Side<3, Phantom>) -> teleop_core::ChannelEnergy<3> {
-    s.controller.energy().expect("wave controller")
+    s.channel_energy().expect("wave controller")
 }
 
 /// A trace with jumps up and down (slopes of +-4000), segments of both signs and a stretch at 0.
@@ -103,12 +106,12 @@ proptest! {
         let gains = WaveGains { b, k_l, b_l, guard: false, delay_gain: DelayGain::Off, ..WaveGains::DEFAULT };
         let obs = Observation { t: 0.3, q, qd, remote_q: q + offset, remote_qd: w };
         for role in SideName::BOTH {
-            let c = WaveController::new(role, gains, TAU_M, Phantom::default(), DelayProfile::ZERO, DT);
+            let c = WaveController::new(role, gains, TAU_M, Phantom::default(), DelayProfile::ZERO);
             let tk = c.evaluate(&obs);
             let sign = if role == SideName::Master { -1.0 } else { 1.0 };
             let (p, e) = (tk.effort.dot(&tk.flow), sign * 0.5 * (tk.incoming.norm_squared() - tk.outgoing.norm_squared()));
             prop_assert!(rel(p, e, 0.5 * (tk.incoming.norm_squared() + tk.outgoing.norm_squared())), "{:?}: {} vs {}", role, p, e);
-            prop_assert_eq!(c.outgoing(&obs), Some(tk.outgoing));
+            prop_assert_eq!(c.command(&obs).wave, tk.outgoing);
         }
     }
 }
@@ -313,8 +316,8 @@ fn wave_static_force_reflection() {
 
     // (b) the controllers: the slave is displaced by -delta after its first tick, then held.
     let robot = Phantom::default();
-    let mut master = WaveController::new(SideName::Master, g, TAU_M, robot, ds.clone(), DT);
-    let mut slave = WaveController::new(SideName::Slave, g, TAU_M, robot, dm.clone(), DT);
+    let mut master = Port::new(WaveController::new(SideName::Master, g, TAU_M, robot, ds.clone()));
+    let mut slave = Port::new(WaveController::new(SideName::Slave, g, TAU_M, robot, dm.clone()));
     let (q_m, q_s0) = (V3::new(0.0, 0.2, 0.3), V3::new(0.1, 0.3, 0.2));
     let mut to_slave = DelayLine::with_capacity(DelayLine::<(u64, V3, V3)>::capacity_for(&dm, DT), (0, zero, zero));
     let mut to_master = DelayLine::with_capacity(DelayLine::<(u64, V3, V3)>::capacity_for(&ds, DT), (0, zero, zero));
@@ -329,7 +332,7 @@ fn wave_static_force_reflection() {
         (last_m, last_s) = (Some(om), Some(os));
     }
     let (last_m, last_s) = (last_m.unwrap(), last_s.unwrap());
-    let q_sd = slave.reference().expect("slave reference");
+    let q_sd = slave.c.reference().expect("slave reference");
     let offset = q_sd - (q_s0 - delta);
     let spring = offset * g.k_l;
     eprintln!(
@@ -344,9 +347,23 @@ fn wave_static_force_reflection() {
     assert!(offset.amax() > 0.1 * delta.amax(), "a static force remains: {offset:?}");
 }
 
-/// One tick of a wave controller whose robot is held at `q` (`qdot = 0`).
+/// A wave controller and the channel a side keeps for it.
+struct Port {
+    c: WaveController<3, Phantom>,
+    ch: WaveChannel<3>,
+}
+
+impl Port {
+    fn new(c: WaveController<3, Phantom>) -> Self {
+        let Exchange::Wave(link) = c.exchange() else { panic!("a wave controller exchanges waves") };
+        Port { ch: WaveChannel::new(&link, DT), c }
+    }
+}
+
+/// One tick of a wave controller whose robot is held at `q` (`qdot = 0`), in the side's order:
+/// credit, name the send time, shape the incoming wave, evaluate, update, book.
 fn tick_still(
-    c: &mut WaveController<3, Phantom>,
+    p: &mut Port,
     t: f64,
     q: V3,
     found: Option<(f64, (u64, V3, V3))>,
@@ -354,18 +371,19 @@ fn tick_still(
 ) -> teleop_core::wave::WaveTick<3> {
     let (remote_q, remote_w) = match found {
         Some((ts, (seq, rq, w))) => {
-            c.credit(seq, &w, DT);
-            c.sample_in_use(t, Some(ts));
+            p.ch.credit(seq, &w, DT);
+            p.ch.sample_in_use(t, Some(ts));
             (rq, w)
         }
         None => {
-            c.sample_in_use(t, None);
+            p.ch.sample_in_use(t, None);
             (initial_remote_q, V3::zeros())
         }
     };
-    let obs = Observation { t, q, qd: V3::zeros(), remote_q, remote_qd: remote_w };
-    let tk = c.evaluate(&obs);
-    c.update(&obs, &V3::zeros(), DT);
+    let obs = Observation { t, q, qd: V3::zeros(), remote_q, remote_qd: p.ch.incoming(t, &remote_w) };
+    let tk = p.c.evaluate(&obs);
+    p.c.update(&obs, &V3::zeros(), DT);
+    p.ch.book(t, &remote_w, &tk.outgoing);
     tk
 }
 
@@ -588,44 +606,49 @@ fn wave_estimated_gain_tracks_profile() {
     assert_eq!(r.gain(0.0), 1.0);
 }
 
-/// `command` and `outgoing` leave the state alone; credits count once by sequence; `reset`
-/// clears the local state only.
+/// `command` leaves the state alone; credits count once by sequence; `reset` clears the local
+/// state only, and the side's channel keeps its accounts through a recovery.
 #[test]
 fn wave_command_pure_credit_once_and_reset() {
     let robot = Phantom::default();
-    let mut c = WaveController::new(SideName::Slave, WaveGains::DEFAULT, TAU_M, robot, DelayProfile::PAPER_MASTER, DT);
+    let c = WaveController::new(SideName::Slave, WaveGains::DEFAULT, TAU_M, robot, DelayProfile::PAPER_MASTER);
+    assert!(matches!(c.exchange(), Exchange::Wave(_)));
+    let mut p = Port::new(c);
     let w = V3::new(0.1, -0.2, 0.05);
-    c.credit(5, &w, DT);
-    let once = c.receiver().credited();
-    c.credit(5, &w, DT);
-    c.credit(3, &w, DT);
-    assert_eq!(c.receiver().credited(), once, "a sequence is credited once, older ones not at all");
+    p.ch.credit(5, &w, DT);
+    let once = p.ch.receiver().credited();
+    p.ch.credit(5, &w, DT);
+    p.ch.credit(3, &w, DT);
+    assert_eq!(p.ch.receiver().credited(), once, "a sequence is credited once, older ones not at all");
     assert_eq!(once, w.component_mul(&w) * (0.5 * DT));
-    c.sample_in_use(0.1, Some(0.05));
+    p.ch.sample_in_use(0.1, Some(0.05));
     let obs = Observation {
         t: 0.1,
         q: V3::new(0.1, 0.2, 0.3),
         qd: V3::new(0.01, 0.0, -0.02),
         remote_q: V3::zeros(),
-        remote_qd: w,
+        remote_qd: p.ch.incoming(0.1, &w),
     };
-    let before = c.clone();
-    let cmd = c.command(&obs);
-    let out = c.outgoing(&obs);
-    assert_eq!(c, before, "command/outgoing changed the state");
-    assert!(cmd.tau.amax() <= TAU_M && out.is_some());
-    assert!(c.sends_wave());
-    c.update(&obs, &V3::zeros(), DT);
-    assert!(c.reference().is_some());
-    let e = c.energy().unwrap();
+    let before = p.c.clone();
+    let cmd = p.c.command(&obs);
+    assert_eq!(p.c, before, "command changed the state");
+    assert!(cmd.tau.amax() <= TAU_M && cmd.wave.amax() > 0.0);
+    p.c.update(&obs, &V3::zeros(), DT);
+    p.ch.book(0.1, &w, &cmd.wave);
+    assert!(p.c.reference().is_some());
+    let e = p.ch.energy();
     assert!(e.min_reservoir() >= 0.0 && e.sent.amax() > 0.0);
-    c.reset();
-    assert_eq!(c.reference(), None, "q_sd restarts at the next observed q");
-    assert_eq!(c.energy().unwrap(), e, "the channel accounts survive a reset");
-    assert_eq!(c.receiver().last_credited(), Some(5));
-    // State controllers: no wave, no energy.
+    p.c.reset();
+    p.ch.reset();
+    assert_eq!(p.c.reference(), None, "q_sd restarts at the next observed q");
+    assert_eq!(p.ch.energy(), e, "the channel accounts survive a reset");
+    assert_eq!(p.ch.receiver().last_credited(), Some(5));
+    // State controllers: no wave, and a side built with one has no wave channel.
     let pd = AnyController::Pd(teleop_core::PdController::new(teleop_core::PdGains::SLAVE, TAU_M, robot));
-    assert!(!pd.sends_wave() && pd.outgoing(&obs).is_none() && pd.energy().is_none());
+    assert_eq!(pd.exchange(), Exchange::State);
+    assert_eq!(pd.command(&obs).wave, V3::zeros());
+    let side = side(robot, PlantConfig { ..bare_config(NO_FRICTION, false) }, V3::zeros(), pd);
+    assert!(side.channel_energy().is_none() && side.exchange() == ExchangeKind::State);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -2,12 +2,13 @@
 //! master/slave loop with delay lines for the closed-loop controller tests.
 #![allow(dead_code)]
 
-use teleop_core::controller::Controller;
 use teleop_core::math::{Jacobian, Matrix, Vector};
 use teleop_core::plant::{Exogenous, Friction, Impedance, PlantError, Sine, Stops};
 use teleop_core::robot::PhantomGeometry;
 use teleop_core::Robot;
-use teleop_core::{DelayLine, DelayProfile, JointSample, Phantom, Plant, PlantConfig, PlantState, Side, TickRecord};
+use teleop_core::{
+    DelayLine, DelayProfile, Drive, JointSample, Phantom, Plant, PlantConfig, PlantState, Remote, Side, TickRecord,
+};
 
 /// `|a - b| <= abs + rel * max(|a|, |b|)`.
 pub fn close(a: f64, b: f64, abs: f64, rel: f64) -> bool {
@@ -160,11 +161,10 @@ pub struct Loop<const N: usize, R> {
 impl<const N: usize, R: Robot<N>> Loop<N, R> {
     /// `delay_m`: master to slave (`T_m`); `delay_s`: slave to master (`T_s`).
     pub fn new(master: Side<N, R>, slave: Side<N, R>, delay_m: DelayProfile, delay_s: DelayProfile) -> Self {
-        assert_eq!(master.controller.sends_wave(), slave.controller.sends_wave(), "one family per link");
+        assert_eq!(master.exchange(), slave.exchange(), "one family per link");
         let init = |side: &Side<N, R>| {
-            let s = side.sample();
-            let second = if side.controller.sends_wave() { Vector::<N>::zeros() } else { s.qd };
-            WireSample { seq: u64::MAX, q: s.q, second, sent_energy: Vector::<N>::zeros() }
+            let s = side.exchange().placeholder(&side.plant.state);
+            WireSample { seq: u64::MAX, q: s.q, second: s.qd, sent_energy: Vector::<N>::zeros() }
         };
         let (master_initial, slave_initial) = (init(&master), init(&slave));
         let dt = master.dt;
@@ -185,64 +185,55 @@ impl<const N: usize, R: Robot<N>> Loop<N, R> {
         self.tick as f64 * self.master.dt
     }
 
-    fn state_sample(side: &Side<N, R>, seq: u64) -> WireSample<N> {
-        let s = side.sample();
-        WireSample { seq, q: s.q, second: s.qd, sent_energy: Vector::<N>::zeros() }
+    fn wire(side: &Side<N, R>, seq: u64, sample: JointSample<N>) -> WireSample<N> {
+        let sent_energy = side.channel_energy().map_or(Vector::<N>::zeros(), |e| e.sent);
+        WireSample { seq, q: sample.q, second: sample.qd, sent_energy }
     }
 
     pub fn step(&mut self) -> Result<LoopTick<N>, PlantError> {
         let t = self.time();
         let k = self.tick;
-        let wave = self.master.controller.sends_wave();
-        if !wave {
-            self.to_slave.push(t, Self::state_sample(&self.master, k));
-            self.to_master.push(t, Self::state_sample(&self.slave, k));
+        let early = self.master.exchange().sends_before_tick();
+        if early {
+            self.to_slave.push(t, Self::wire(&self.master, k, self.master.sample()));
+            self.to_master.push(t, Self::wire(&self.slave, k, self.slave.sample()));
         }
         let for_master = self.to_master.lookup(t, &self.delay_s);
         let for_slave = self.to_slave.lookup(t, &self.delay_m);
-        let (rm, used_m) = receive(&mut self.master, t, for_master, &self.slave_initial);
-        let (rs, used_s) = receive(&mut self.slave, t, for_slave, &self.master_initial);
-        let out_m = self.master.outgoing(t, &rm);
-        let out_s = self.slave.outgoing(t, &rs);
-        let m = self.master.tick(t, &rm)?;
-        let s = self.slave.tick(t, &rs)?;
-        let energy = |side: &Side<N, R>| side.controller.energy().map_or(Vector::<N>::zeros(), |e| e.sent);
-        if wave {
-            let (om, os) = (out_m.expect("wave master sends a wave"), out_s.expect("wave slave sends a wave"));
-            self.to_slave.push(t, WireSample { seq: k, q: m.state.q, second: om, sent_energy: energy(&self.master) });
-            self.to_master.push(t, WireSample { seq: k, q: s.state.q, second: os, sent_energy: energy(&self.slave) });
+        let (rm, used_m) = receive(&mut self.master, for_master, &self.slave_initial);
+        let (rs, used_s) = receive(&mut self.slave, for_slave, &self.master_initial);
+        let m = self.master.step(t, &rm, Drive::Control)?;
+        let s = self.slave.step(t, &rs, Drive::Control)?;
+        if !early {
+            self.to_slave.push(t, Self::wire(&self.master, k, m.sent));
+            self.to_master.push(t, Self::wire(&self.slave, k, s.sent));
         }
         self.tick += 1;
         Ok(LoopTick {
             t,
-            master: m,
-            slave: s,
+            master: m.record,
+            slave: s.record,
             master_used: used_m,
             slave_used: used_s,
-            master_sent: out_m.unwrap_or(m.state.qd),
-            slave_sent: out_s.unwrap_or(s.state.qd),
+            master_sent: m.sent.qd,
+            slave_sent: s.sent.qd,
         })
     }
 }
 
-/// The receiving side's part of step 1: credits and the send time for wave controllers, and the
-/// remote sample for the tick (the other side's initial state, with a zero wave, before any).
+/// The receiving side's part of step 1: credits for wave exchanges, and the remote sample for
+/// the tick with its send time (the other side's placeholder before any).
 fn receive<const N: usize, R: Robot<N>>(
     side: &mut Side<N, R>,
-    t: f64,
     found: Option<(f64, WireSample<N>)>,
     initial: &WireSample<N>,
-) -> (JointSample<N>, Option<u64>) {
+) -> (Remote<N>, Option<u64>) {
     match found {
         Some((t_send, s)) => {
-            side.controller.credit_through(s.seq, &s.sent_energy);
-            side.controller.sample_in_use(t, Some(t_send));
-            (JointSample { q: s.q, qd: s.second }, Some(s.seq))
+            side.credit_through(s.seq, &s.sent_energy);
+            (Remote::new(JointSample { q: s.q, qd: s.second }, Some(t_send)), Some(s.seq))
         }
-        None => {
-            side.controller.sample_in_use(t, None);
-            (JointSample { q: initial.q, qd: initial.second }, None)
-        }
+        None => (Remote::new(JointSample { q: initial.q, qd: initial.second }, None), None),
     }
 }
 
