@@ -6,9 +6,14 @@
 //! Guarantee: [`RowSender::send`] never blocks and never allocates; a full queue drops the row
 //! and counts it.
 
+pub mod columns;
 pub mod mcap;
+pub mod number;
 pub mod output;
 pub mod rows;
+pub mod summary;
 
+pub use columns::{ChannelId, Column, Columns};
 pub use output::{write_csv, write_csv_row, write_json, CsvWriter};
 pub use rows::{Row, RowSender, RowTap, MAX_COLUMNS};
+pub use summary::{SummaryError, Versioned};

@@ -363,10 +363,16 @@ pub struct RowLayout {
     channels: Vec<RowChannel>,
 }
 
-/// A layout names a column the header does not have.
-#[derive(Debug, thiserror::Error)]
-#[error("recording layout: no column {0:?} in the samples header")]
-pub struct LayoutError(pub String);
+/// A recording layout that does not fit its columns.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LayoutError {
+    /// A field names a column the header does not have.
+    #[error("recording layout: no column {0:?} in the samples header")]
+    UnknownColumn(String),
+    /// A channel has a column field and a derived field of the same name.
+    #[error("recording layout: field {0:?} twice in one channel")]
+    DuplicateField(&'static str),
+}
 
 impl From<LayoutError> for std::io::Error {
     fn from(e: LayoutError) -> Self {
@@ -383,7 +389,7 @@ impl RowLayout {
     }
 
     fn col(&self, name: &str) -> Result<usize, LayoutError> {
-        self.header.iter().position(|h| h == name).ok_or_else(|| LayoutError(name.to_string()))
+        self.header.iter().position(|h| h == name).ok_or_else(|| LayoutError::UnknownColumn(name.to_string()))
     }
 
     /// Start a channel (the fields that follow belong to it); every channel gets the row's time

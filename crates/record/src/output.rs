@@ -58,17 +58,14 @@ impl CsvWriter {
     }
 }
 
-/// One CSV line of numbers: shortest round-trip decimal (ryu), `NaN` for non-finite values.
+/// One CSV line of numbers, each as [`crate::number::write_csv`] writes it (shortest round-trip
+/// decimal; `NaN`, `inf`, `-inf` for non-finite values).
 pub fn write_csv_row(w: &mut impl Write, row: &[f64], buf: &mut ryu::Buffer) -> std::io::Result<()> {
     for (i, x) in row.iter().enumerate() {
         if i > 0 {
             w.write_all(b",")?;
         }
-        if x.is_finite() {
-            w.write_all(buf.format_finite(*x).as_bytes())?;
-        } else {
-            w.write_all(b"NaN")?;
-        }
+        crate::number::write_csv(w, *x, buf)?;
     }
     w.write_all(b"\n")
 }

@@ -1,23 +1,21 @@
 //! What a scenario describes, built: a side (plant and controller) ready to tick, for the
-//! simulation and the networked nodes alike (one constructor, so both run the same side), and the
-//! one dispatch from the scenario's robot model to code generic in the joint count.
+//! simulation and the networked nodes alike (one constructor, so both run the same side), the
+//! gain checks of its controllers, and the one dispatch from the scenario's robot model to code
+//! generic in the joint count.
 
-use std::fmt::Debug;
-
-use teleop_core::controller::{AnyController, BaselineController, PaperController};
+use teleop_core::gains::GainReport;
 use teleop_core::plant::Plant;
-use teleop_core::{JointSample, Robot, Side, SideName};
+use teleop_core::{DelayProfile, Robot, Side, SideName};
 
-use crate::{ControllerKind, Runner, Scenario, Setup, Sides};
+use crate::registry::{CheckContext, Configured, RobotKind, Runner, SideContext};
+use crate::{ConfigError, Scenario, Setup, Sides};
 
 /// Code generic in the joint count `N` and the robot `R`, run by [`Scenario::dispatch`] on the
 /// scenario's typed [`Sides`]. (A trait rather than a closure: a closure cannot be generic.)
 pub trait WithRobot {
     type Output;
 
-    fn with<const N: usize, R>(self, scenario: &Scenario, sides: &Sides<N, R>) -> Self::Output
-    where
-        R: Robot<N> + Clone + Send + Debug + 'static;
+    fn with<const N: usize, R: RobotKind<N>>(self, scenario: &Scenario, sides: &Sides<N, R>) -> Self::Output;
 }
 
 impl Scenario {
@@ -35,7 +33,7 @@ impl Scenario {
         struct Joints;
         impl WithRobot for Joints {
             type Output = usize;
-            fn with<const N: usize, R>(self, _: &Scenario, _: &Sides<N, R>) -> usize {
+            fn with<const N: usize, R: RobotKind<N>>(self, _: &Scenario, _: &Sides<N, R>) -> usize {
                 N
             }
         }
@@ -47,74 +45,85 @@ impl Scenario {
         struct MaxGravity;
         impl WithRobot for MaxGravity {
             type Output = Vec<f64>;
-            fn with<const N: usize, R: Robot<N>>(self, _: &Scenario, sides: &Sides<N, R>) -> Vec<f64> {
+            fn with<const N: usize, R: RobotKind<N>>(self, _: &Scenario, sides: &Sides<N, R>) -> Vec<f64> {
                 sides.robot.max_gravity_torque().as_slice().to_vec()
             }
         }
         self.dispatch(MaxGravity)
     }
 
-    /// One side's controller, for the simulation ([`Scenario::controller_for_runner`]).
-    pub fn controller_for<const N: usize, R: Robot<N> + Clone>(
-        &self,
-        side: SideName,
-        kind: ControllerKind,
-        robot: &R,
-    ) -> AnyController<N, R> {
-        self.controller_for_runner(side, kind, robot, Runner::Simulation)
+    /// The names of the controllers this scenario has, in the registry's order (what `teleop
+    /// compare` runs).
+    pub fn controller_names(&self) -> Vec<&'static str> {
+        self.controllers.iter().map(Configured::name).collect()
     }
 
-    /// One side's controller where it runs (a node estimates the wave's delay rate). The
-    /// controllers of issue 9 are built in `controllers.rs`; a scenario without their table gets
-    /// the contract's defaults, so check [`Scenario::require_controller`] first.
-    pub fn controller_for_runner<const N: usize, R: Robot<N> + Clone>(
-        &self,
-        side: SideName,
-        kind: ControllerKind,
-        robot: &R,
-        runner: Runner,
-    ) -> AnyController<N, R> {
-        match kind {
-            ControllerKind::Paper => {
-                let gains = match side {
-                    SideName::Master => self.paper_master,
-                    SideName::Slave => self.paper_slave,
-                };
-                AnyController::Paper(PaperController::new(gains, self.tau_max_nm))
-            }
-            ControllerKind::Baseline => {
-                AnyController::Baseline(BaselineController::new(self.baseline, self.tau_max_nm, robot.clone()))
-            }
-            ControllerKind::Pd | ControllerKind::Wave => self.added_controller_for(side, kind, robot, runner),
+    /// The controller named `name`, if the scenario has it.
+    pub fn controller(&self, name: &str) -> Option<&Configured> {
+        self.controllers.iter().find(|c| c.name() == name)
+    }
+
+    /// Whether the scenario has the controller named `name`.
+    pub fn has_controller(&self, name: &str) -> bool {
+        self.controller(name).is_some()
+    }
+
+    /// The controller named `name`, or the error the front ends print (exit code 2): an unknown
+    /// name, or a known controller whose table this scenario lacks.
+    pub fn require_controller(&self, name: &str) -> Result<&Configured, ConfigError> {
+        if let Some(c) = self.controller(name) {
+            return Ok(c);
+        }
+        let has = self.controller_names().join(", ");
+        let reason = if self.registry.get(name).is_some() {
+            format!(
+                "controller {name} is not available in this scenario: it has no [{name}] gains table (it has gains \
+                 for: {has}; docs/CONTROLLERS.md gives default values for the PHANToM only)"
+            )
+        } else {
+            format!("unknown controller {name:?} (known: {})", self.registry.names().join(", "))
+        };
+        Err(ConfigError { file: self.source.clone(), field: name.to_string(), reason })
+    }
+
+    /// The profile of the direction `side` receives (the master receives `T_s`, the slave `T_m`).
+    pub fn incoming_delay(&self, side: SideName) -> &DelayProfile {
+        match side {
+            SideName::Master => &self.delay_slave_to_master,
+            SideName::Slave => &self.delay_master_to_slave,
         }
     }
 
-    /// One side (plant, controller, period), ready to tick; `sides` are this scenario's (from
-    /// [`Scenario::dispatch`]).
-    pub fn side_for<const N: usize, R: Robot<N> + Clone>(
+    /// One side (plant, controller, period), ready to tick where it runs (the nodes:
+    /// [`Runner::Node`]); `sides` are this scenario's (from [`Scenario::dispatch`]).
+    pub fn side_for<const N: usize, R: RobotKind<N>>(
         &self,
         sides: &Sides<N, R>,
         side: SideName,
-        kind: ControllerKind,
-    ) -> Side<N, R> {
-        self.side_for_runner(sides, side, kind, Runner::Simulation)
-    }
-
-    /// [`Scenario::side_for`] where it runs (the nodes: [`Runner::Node`]).
-    pub fn side_for_runner<const N: usize, R: Robot<N> + Clone>(
-        &self,
-        sides: &Sides<N, R>,
-        side: SideName,
-        kind: ControllerKind,
+        controller: &Configured,
         runner: Runner,
     ) -> Side<N, R> {
         let spec = sides.spec(side);
         let plant = Plant::new(sides.robot.clone(), spec.plant, spec.initial);
-        let built = Side::new(plant, self.controller_for_runner(side, kind, &sides.robot, runner), self.period_s());
+        let ctx = SideContext { scenario: self, sides, side, runner };
+        let built = Side::new(plant, R::build(controller.entry.as_ref(), controller.gains.as_ref(), &ctx), self.period_s());
         match spec.sensor {
             Some(sensor) => built.with_sensor(sensor),
             None => built,
         }
+    }
+
+    /// The gain check of the controller named `name` on this scenario.
+    pub fn check_gains(&self, name: &str) -> Result<GainReport, ConfigError> {
+        struct Check<'a>(&'a Configured);
+        impl WithRobot for Check<'_> {
+            type Output = GainReport;
+            fn with<const N: usize, R: RobotKind<N>>(self, s: &Scenario, sides: &Sides<N, R>) -> GainReport {
+                R::check(self.0.entry.as_ref(), self.0.gains.as_ref(), &CheckContext { scenario: s, sides })
+            }
+        }
+        let c = self.require_controller(name)?;
+        Ok(self.dispatch(Check(c)))
     }
 
     /// The joint ranges a node takes as possible (`[plausibility]`): the robot's joint limits,
@@ -123,11 +132,5 @@ impl Scenario {
     pub fn plausible_ranges<const N: usize, R: Robot<N>>(&self, sides: &Sides<N, R>) -> [[f64; 2]; N] {
         let m = self.plausibility.joint_margin_rad;
         sides.robot.joint_limits().map(|[lo, hi]| [lo - m, hi + m])
-    }
-
-    /// The sample a receiver on `side` uses before any remote sample qualifies: the other
-    /// side's initial state.
-    pub fn initial_remote<const N: usize, R>(&self, sides: &Sides<N, R>, side: SideName) -> JointSample<N> {
-        JointSample::of(&sides.spec(side.other()).initial)
     }
 }

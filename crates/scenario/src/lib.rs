@@ -11,62 +11,29 @@ mod build;
 mod controllers;
 mod delay;
 mod raw;
+pub mod registry;
 mod sensor;
 mod validate;
 
 pub use build::WithRobot;
-pub use controllers::{PdSpec, RawDelayGain, RawPd, RawPdGains, RawWave, Runner};
+pub use controllers::{
+    Baseline, Paper, PaperSides, Pd, PdSpec, RawBaseline, RawDelayGain, RawPaper, RawPaperGains, RawPd, RawPdGains,
+    RawWave, Wave,
+};
 pub use delay::{DelaySpec, DelaySpecError};
 pub use raw::*;
+pub use registry::{
+    CheckContext, Configured, ControllerColumn, ControllerDef, Registry, RobotKind, Runner, SideContext, Table,
+    TableCheck,
+};
 pub use sensor::RawSensor;
 pub use validate::{LinkSpec, PlausibilitySpec, Scenario, Setup, SideSpec, Sides};
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Which controller a run uses (`--controller`, the scenario's `controller`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ControllerKind {
-    /// The adaptive switched controller of the paper, (11)-(19).
-    Paper,
-    /// The baseline of reference [34].
-    Baseline,
-    /// P+d (Nuno, Basanez, Ortega, Spong): `[pd.master]`, `[pd.slave]`.
-    Pd,
-    /// Wave variables with the delay-rate gain and the energy guard: `[wave]`.
-    Wave,
-}
-
-impl ControllerKind {
-    /// Every controller, in the order `teleop compare` shows them. A scenario has a subset
-    /// ([`Scenario::controllers`]).
-    pub const ALL: [ControllerKind; 4] =
-        [ControllerKind::Paper, ControllerKind::Baseline, ControllerKind::Pd, ControllerKind::Wave];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ControllerKind::Paper => "paper",
-            ControllerKind::Baseline => "baseline",
-            ControllerKind::Pd => "pd",
-            ControllerKind::Wave => "wave",
-        }
-    }
-
-    /// The name in tables and legends.
-    pub fn label(self) -> &'static str {
-        match self {
-            ControllerKind::Paper => "paper",
-            ControllerKind::Baseline => "baseline [34]",
-            ControllerKind::Pd => "P+d",
-            ControllerKind::Wave => "wave",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<ControllerKind> {
-        ControllerKind::ALL.into_iter().find(|k| k.as_str() == s)
-    }
-}
+use toml::de::{DeTable, DeValue};
+use toml::Spanned;
 
 /// A scenario file could not be used: which file, which field, why.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,39 +54,94 @@ impl fmt::Display for ConfigError {
 impl std::error::Error for ConfigError {}
 
 impl Scenario {
-    /// Read and validate a scenario file.
+    /// Read and validate a scenario file with the toolkit's controllers.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
+        Scenario::load_with(path, &Registry::builtin())
+    }
+
+    /// Read and validate a scenario file; its controller tables are those of `registry`.
+    pub fn load_with(path: &Path, registry: &Registry) -> Result<Scenario, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             field: "(file)".into(),
             reason: format!("cannot read: {e}"),
         })?;
-        Scenario::from_toml(&text, path)
+        Scenario::from_toml_with(&text, path, registry)
     }
 
-    /// Validate scenario text; `path` names it in errors and anchors relative trace files.
+    /// Validate scenario text with the toolkit's controllers; `path` names it in errors and
+    /// anchors relative trace files.
     pub fn from_toml(text: &str, path: &Path) -> Result<Scenario, ConfigError> {
-        let raw = parse_raw(text, path)?;
-        validate::validate(raw, path)
+        Scenario::from_toml_with(text, path, &Registry::builtin())
+    }
+
+    /// Validate scenario text; its controller tables are those of `registry`.
+    pub fn from_toml_with(text: &str, path: &Path, registry: &Registry) -> Result<Scenario, ConfigError> {
+        let parsed = parse(text, path, registry)?;
+        validate::validate(parsed, path, registry)
+    }
+
+    /// Validate a scenario given as a table (a summary's `config`, a sweep point), as if it were
+    /// the text of the file at `path`.
+    pub fn from_document(doc: &toml::Table, path: &Path, registry: &Registry) -> Result<Scenario, ConfigError> {
+        let text = toml::to_string(doc).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            field: "(document)".into(),
+            reason: format!("cannot be written as TOML: {e}"),
+        })?;
+        Scenario::from_toml_with(&text, path, registry)
     }
 }
 
-/// Parse TOML text into the raw schema, naming the offending field on error.
-pub fn parse_raw(text: &str, path: &Path) -> Result<RawScenario, ConfigError> {
+/// A scenario file read: the fields of the schema, each controller table the registry names (with
+/// its span in `text`), and the whole document for the echo in summaries.
+pub(crate) struct Parsed<'a> {
+    pub raw: RawScenario,
+    pub tables: Vec<(&'static str, Spanned<DeValue<'a>>)>,
+    pub document: toml::Table,
+    pub text: &'a str,
+}
+
+/// Parse TOML text into the raw schema, naming the offending field on error; the controller
+/// tables (`[paper]`, `[pd]`, ... whatever `registry` names) are set apart for their entries.
+pub(crate) fn parse<'a>(text: &'a str, path: &Path, registry: &Registry) -> Result<Parsed<'a>, ConfigError> {
     let err = |field: String, reason: String| ConfigError { file: path.to_path_buf(), field, reason };
-    let de = toml::Deserializer::parse(text).map_err(|e| err("(syntax)".into(), describe_toml_error(text, &e)))?;
-    serde_path_to_error::deserialize::<_, RawScenario>(de).map_err(|e| {
+    let syntax = |e: toml::de::Error| err("(syntax)".into(), describe_toml_error(text, &e));
+    let root = DeTable::parse(text).map_err(syntax)?;
+    let span = root.span();
+    let mut rest = DeTable::default();
+    let mut tables = Vec::new();
+    for (key, value) in root.into_inner() {
+        match registry.get(key.get_ref()) {
+            Some(entry) => tables.push((entry.name(), value)),
+            None => {
+                rest.insert(key, value);
+            }
+        }
+    }
+    let de = toml::de::Deserializer::from(Spanned::new(span, rest));
+    let raw = serde_path_to_error::deserialize::<_, RawScenario>(de).map_err(|e| {
         let field = e.path().to_string();
         let inner = e.into_inner();
-        let msg = inner.message().to_string();
+        let mut reason = inner.message().to_string();
         // The path already ends with an unknown field's own key.
         let field = if field == "." || field.is_empty() { "(top level)".into() } else { field };
-        let mut reason = msg;
+        if reason.starts_with("unknown field") && !field.contains('.') {
+            reason = format!("{reason}, or a controller's gains table: {}", registry.names().join(", "));
+        }
         if let Some((line, col)) = inner.span().map(|s| line_col(text, s.start)) {
             reason = format!("{reason} (line {line}, column {col})");
         }
         err(field, reason)
-    })
+    })?;
+    let document: toml::Table = toml::from_str(text).map_err(syntax)?;
+    Ok(Parsed { raw, tables, document, text })
+}
+
+/// Parse TOML text into the raw schema (the controller tables of the toolkit's registry set
+/// apart), naming the offending field on error.
+pub fn parse_raw(text: &str, path: &Path) -> Result<RawScenario, ConfigError> {
+    parse(text, path, &Registry::builtin()).map(|p| p.raw)
 }
 
 fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
@@ -132,7 +154,7 @@ fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
+pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
     let col = before.rfind('\n').map(|i| before.len() - i).unwrap_or(before.len() + 1);

@@ -15,9 +15,9 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::controllers::{RawPd, RawWave};
-use crate::ControllerKind;
 
+/// The fields of a scenario file other than the controllers' gains tables, which the controller
+/// registry reads (`crate::registry`).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawScenario {
@@ -28,21 +28,14 @@ pub struct RawScenario {
     pub rate_hz: f64,
     /// RK4 sub-steps per tick.
     pub substeps: u32,
-    /// The controller `teleop sim` runs unless `--controller` says otherwise.
-    pub controller: ControllerKind,
+    /// The controller `teleop sim` runs unless `--controller` says otherwise (a registered
+    /// controller's name; the scenario must have its table).
+    pub controller: String,
     pub saturation: RawSaturation,
     pub robot: RawRobot,
     pub delays: RawDelays,
     pub master: RawSide,
     pub slave: RawSide,
-    pub paper: RawPaper,
-    pub baseline: RawBaseline,
-    /// P+d's gains (`[pd.master]`, `[pd.slave]`); without them the scenario has no `pd`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pd: Option<RawPd>,
-    /// Wave variables' gains (`[wave]`); without them the scenario has no `wave`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub wave: Option<RawWave>,
     /// Link watchdog and networking defaults used by the nodes; optional for the simulation.
     #[serde(default)]
     pub link: Option<RawLink>,
@@ -424,39 +417,6 @@ pub struct RawWall {
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
-pub struct RawPaper {
-    pub master: RawPaperGains,
-    pub slave: RawPaperGains,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawPaperGains {
-    pub k1: f64,
-    pub k2: f64,
-    /// `K3 = [k3[0] I, k3[1] I, k3[2] I, k3[3] I]`.
-    pub k3: [f64; 4],
-    pub p1: f64,
-    pub p2: f64,
-    pub eps: f64,
-    pub psi11: f64,
-    pub psi12: f64,
-    pub psi21: f64,
-    pub psi22: f64,
-    pub w1_init: f64,
-    pub w2_init: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawBaseline {
-    pub kp_nm: f64,
-    pub lambda_per_rad: f64,
-    pub damping_nms_per_rad: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
 pub struct RawLink {
     pub hold_after_ms: Option<f64>,
     pub safe_after_ms: Option<f64>,
@@ -464,6 +424,9 @@ pub struct RawLink {
     /// Before the first remote sample a node tracks the peer's initial state for this long, then
     /// goes safe if the peer is still silent.
     pub startup_grace_ms: Option<f64>,
+    /// The safe state's damping `B` (Nm s/rad): `tau = clip(P(-B qdot / tau_M))`, whatever
+    /// controller runs.
+    pub safe_damping_nms_per_rad: Option<f64>,
 }
 
 /// `[plausibility]`: bounds on a joint state, checked by the nodes (defaults in

@@ -4,14 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
-use teleop_core::controller::{BaselineGains, PaperGains};
 use teleop_core::delay::{DelayError, DelayProfile};
 use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, PlantState, Sine, Stops, Wall};
 use teleop_core::robot::{Phantom, PhantomGeometry, Robot, Segment};
 use teleop_core::{PlanarArm, SideName, Vector};
 
 use crate::raw::*;
-use crate::{ConfigError, ControllerKind, DelaySpecError};
+use crate::registry::{Configured, Registry, Table};
+use crate::{ConfigError, DelaySpecError, Parsed};
 
 /// One side, checked, for a robot with `N` joints: its plant configuration (stops at the robot's
 /// joint limits, gravity, sub-steps) and its initial state.
@@ -50,18 +50,28 @@ pub enum Setup {
     Planar(Sides<2, PlanarArm>),
 }
 
-/// Link watchdog settings (ms), with defaults.
+/// Link watchdog settings (ms) and the safe state's damping, with defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkSpec {
     pub hold_after_ms: f64,
     pub safe_after_ms: f64,
     pub recover_ms: f64,
     pub startup_grace_ms: f64,
+    /// `B` of the safe state, `tau = clip(P(-B qdot / tau_M))` (Nm s/rad). The default, 0.08, is
+    /// `tau_M K1` of the paper's gains at `tau_M = 0.2` Nm: the damping the safe state had when it
+    /// was the paper controller's `-K1 qdot` term.
+    pub safe_damping_nms_per_rad: f64,
 }
 
 impl Default for LinkSpec {
     fn default() -> Self {
-        LinkSpec { hold_after_ms: 50.0, safe_after_ms: 200.0, recover_ms: 100.0, startup_grace_ms: 1000.0 }
+        LinkSpec {
+            hold_after_ms: 50.0,
+            safe_after_ms: 200.0,
+            recover_ms: 100.0,
+            startup_grace_ms: 1000.0,
+            safe_damping_nms_per_rad: 0.08,
+        }
     }
 }
 
@@ -97,7 +107,8 @@ pub struct Scenario {
     /// Tick period in whole microseconds (`1e6 / rate_hz`, checked to be an integer).
     pub period_us: u64,
     pub substeps: u32,
-    pub controller: ControllerKind,
+    /// The controller run unless a flag says otherwise (one of [`Scenario::controllers`]).
+    pub controller: String,
     pub tau_max_nm: f64,
     /// The model named by `robot.model` (its joint count is the `N` of [`Scenario::setup`]).
     pub robot: RobotModel,
@@ -107,17 +118,19 @@ pub struct Scenario {
     pub delay_master_to_slave: DelayProfile,
     /// `T_s`, applied to what the slave sends.
     pub delay_slave_to_master: DelayProfile,
-    pub paper_master: PaperGains,
-    pub paper_slave: PaperGains,
-    pub baseline: BaselineGains,
-    /// P+d's gains, when the scenario has `[pd.master]`, `[pd.slave]` (crate::controllers).
-    pub pd: Option<crate::PdSpec>,
-    /// Wave variables' gains, when the scenario has `[wave]`.
-    pub wave: Option<teleop_core::wave::WaveGains>,
+    /// The controllers the scenario has tables for (or whose entry has a default table), in the
+    /// registry's order.
+    pub controllers: Vec<Configured>,
+    /// The controllers the executable knows (whatever the scenario has tables for).
+    pub registry: Registry,
     pub link: LinkSpec,
     pub plausibility: PlausibilitySpec,
-    /// The file as parsed, echoed into every `summary.json`.
+    /// The schema's fields as parsed (flags applied).
     pub raw: RawScenario,
+    /// The whole scenario as run (flags and defaults applied, every controller table included),
+    /// echoed into every `summary.json` as `config`: a run can be repeated from it
+    /// ([`Scenario::from_document`]).
+    pub document: toml::Table,
 }
 
 impl Scenario {
@@ -136,6 +149,7 @@ impl Scenario {
         let v = Checker { file: &self.source };
         self.duration_s = v.positive("duration_s (flag --duration)", duration_s)?;
         self.raw.duration_s = duration_s;
+        self.document.insert("duration_s".into(), toml::Value::Float(duration_s));
         Ok(())
     }
 
@@ -145,20 +159,23 @@ impl Scenario {
         self.period_us = v.period_us("rate_hz (flag --rate-hz)", rate_hz)?;
         self.rate_hz = rate_hz;
         self.raw.rate_hz = rate_hz;
+        self.document.insert("rate_hz".into(), toml::Value::Float(rate_hz));
         Ok(())
     }
 }
 
-struct Checker<'a> {
-    file: &'a Path,
+/// The value checks of scenario files, naming the file and the field in their errors.
+#[derive(Debug)]
+pub(crate) struct Checker<'a> {
+    pub(crate) file: &'a Path,
 }
 
 impl Checker<'_> {
-    fn fail<T>(&self, field: &str, reason: impl Into<String>) -> Result<T, ConfigError> {
+    pub(crate) fn fail<T>(&self, field: &str, reason: impl Into<String>) -> Result<T, ConfigError> {
         Err(ConfigError { file: self.file.to_path_buf(), field: field.to_string(), reason: reason.into() })
     }
 
-    fn finite(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
+    pub(crate) fn finite(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
         if x.is_finite() {
             Ok(x)
         } else {
@@ -166,7 +183,7 @@ impl Checker<'_> {
         }
     }
 
-    fn positive(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
+    pub(crate) fn positive(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
         self.finite(field, x)?;
         if x > 0.0 {
             Ok(x)
@@ -175,7 +192,7 @@ impl Checker<'_> {
         }
     }
 
-    fn non_negative(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
+    pub(crate) fn non_negative(&self, field: &str, x: f64) -> Result<f64, ConfigError> {
         self.finite(field, x)?;
         if x >= 0.0 {
             Ok(x)
@@ -223,7 +240,8 @@ impl Checker<'_> {
     }
 }
 
-pub(crate) fn validate(mut raw: RawScenario, file: &Path) -> Result<Scenario, ConfigError> {
+pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> Result<Scenario, ConfigError> {
+    let Parsed { mut raw, tables, mut document, text } = parsed;
     let v = Checker { file };
     if raw.name.trim().is_empty() {
         return v.fail("name", "must not be empty");
@@ -247,21 +265,21 @@ pub(crate) fn validate(mut raw: RawScenario, file: &Path) -> Result<Scenario, Co
             Setup::Planar(sides(&v, &raw, robot, robot.gravity)?)
         }
     };
-    let paper_master = paper_gains(&v, "paper.master", &raw.paper.master, dt)?;
-    let paper_slave = paper_gains(&v, "paper.slave", &raw.paper.slave, dt)?;
-    let baseline = BaselineGains {
-        kp: v.positive("baseline.kp_nm", raw.baseline.kp_nm)?,
-        lambda: v.positive("baseline.lambda_per_rad", raw.baseline.lambda_per_rad)?,
-        damping: v.non_negative("baseline.damping_nms_per_rad", raw.baseline.damping_nms_per_rad)?,
-    };
-    let pd = match &raw.pd {
-        Some(p) => Some(crate::controllers::validate_pd(file, p, raw.robot.model().joints())?),
-        None => None,
-    };
-    let wave = match &raw.wave {
-        Some(w) => Some(crate::controllers::validate_wave(file, w)?),
-        None => None,
-    };
+    let joints = raw.robot.model().joints();
+    let controllers = controllers(file, registry, &tables, text, &mut document, joints, dt, tau_max_nm)?;
+    if !controllers.iter().any(|c| c.name() == raw.controller) {
+        let has: Vec<&str> = controllers.iter().map(Configured::name).collect();
+        let reason = match registry.get(&raw.controller) {
+            Some(_) => format!(
+                "{:?} has no gains table in this scenario (add [{}]; the scenario has tables for: {})",
+                raw.controller,
+                raw.controller,
+                has.join(", ")
+            ),
+            None => format!("unknown controller {:?} (known: {})", raw.controller, registry.names().join(", ")),
+        };
+        return v.fail("controller", reason);
+    }
     let link = match &raw.link {
         None => LinkSpec::default(),
         Some(l) => {
@@ -270,10 +288,20 @@ pub(crate) fn validate(mut raw: RawScenario, file: &Path) -> Result<Scenario, Co
             let safe = v.positive("link.safe_after_ms", l.safe_after_ms.unwrap_or(d.safe_after_ms))?;
             let recover = v.non_negative("link.recover_ms", l.recover_ms.unwrap_or(d.recover_ms))?;
             let grace = v.positive("link.startup_grace_ms", l.startup_grace_ms.unwrap_or(d.startup_grace_ms))?;
+            let damping = v.non_negative(
+                "link.safe_damping_nms_per_rad",
+                l.safe_damping_nms_per_rad.unwrap_or(d.safe_damping_nms_per_rad),
+            )?;
             if safe <= hold {
                 return v.fail("link.safe_after_ms", format!("must be above hold_after_ms ({safe} <= {hold})"));
             }
-            LinkSpec { hold_after_ms: hold, safe_after_ms: safe, recover_ms: recover, startup_grace_ms: grace }
+            LinkSpec {
+                hold_after_ms: hold,
+                safe_after_ms: safe,
+                recover_ms: recover,
+                startup_grace_ms: grace,
+                safe_damping_nms_per_rad: damping,
+            }
         }
     };
     let plausibility = {
@@ -284,6 +312,10 @@ pub(crate) fn validate(mut raw: RawScenario, file: &Path) -> Result<Scenario, Co
         let speed = v.positive("plausibility.max_speed_rad_s", p.max_speed_rad_s.unwrap_or(d.max_speed_rad_s))?;
         // The echo shows the numbers the nodes use, defaults included.
         raw.plausibility = Some(RawPlausibility { joint_margin_rad: Some(margin), max_speed_rad_s: Some(speed) });
+        let mut echo = toml::Table::new();
+        echo.insert("joint_margin_rad".into(), toml::Value::Float(margin));
+        echo.insert("max_speed_rad_s".into(), toml::Value::Float(speed));
+        document.insert("plausibility".into(), toml::Value::Table(echo));
         PlausibilitySpec { joint_margin_rad: margin, max_speed_rad_s: speed }
     };
     Ok(Scenario {
@@ -294,20 +326,18 @@ pub(crate) fn validate(mut raw: RawScenario, file: &Path) -> Result<Scenario, Co
         rate_hz: raw.rate_hz,
         period_us,
         substeps: raw.substeps,
-        controller: raw.controller,
+        controller: raw.controller.clone(),
         tau_max_nm,
         robot: raw.robot.model(),
         setup,
         delay_master_to_slave,
         delay_slave_to_master,
-        paper_master,
-        paper_slave,
-        baseline,
-        pd,
-        wave,
+        controllers,
+        registry: registry.clone(),
         link,
         plausibility,
         raw,
+        document,
     })
 }
 
@@ -488,32 +518,46 @@ fn side<const N: usize>(
     })
 }
 
-fn paper_gains(v: &Checker, name: &str, g: &RawPaperGains, dt: f64) -> Result<PaperGains, ConfigError> {
-    let f = |k: &str| format!("{name}.{k}");
-    let mut k3 = [0.0; 4];
-    for (i, &x) in g.k3.iter().enumerate() {
-        k3[i] = v.non_negative(&format!("{name}.k3[{i}]"), x)?;
-    }
-    let out = PaperGains {
-        k1: v.positive(&f("k1"), g.k1)?,
-        k2: v.positive(&f("k2"), g.k2)?,
-        k3,
-        p1: v.positive(&f("p1"), g.p1)?,
-        p2: v.positive(&f("p2"), g.p2)?,
-        eps: v.positive(&f("eps"), g.eps)?,
-        psi11: v.positive(&f("psi11"), g.psi11)?,
-        psi12: v.positive(&f("psi12"), g.psi12)?,
-        psi21: v.positive(&f("psi21"), g.psi21)?,
-        psi22: v.positive(&f("psi22"), g.psi22)?,
-        w1_init: v.positive(&f("w1_init"), g.w1_init)?,
-        w2_init: v.positive(&f("w2_init"), g.w2_init)?,
-    };
-    // The explicit Euler update w += dt (-psi w + ...) stays positive only if psi dt < 1.
-    if out.psi11 * dt >= 1.0 {
-        return v.fail(&f("psi11"), format!("psi11 * dt must be < 1 to keep w1 > 0 (got {} * {dt})", out.psi11));
-    }
-    if out.psi21 * dt >= 1.0 {
-        return v.fail(&f("psi21"), format!("psi21 * dt must be < 1 to keep w2 > 0 (got {} * {dt})", out.psi21));
+/// The controllers of a scenario: each registered entry's table, checked by the entry, or its
+/// default table (inserted into the echo `document`) when the file has none.
+#[allow(clippy::too_many_arguments)]
+fn controllers(
+    file: &Path,
+    registry: &Registry,
+    tables: &[(&'static str, toml::Spanned<toml::de::DeValue<'_>>)],
+    text: &str,
+    document: &mut toml::Table,
+    joints: usize,
+    period_s: f64,
+    tau_max_nm: f64,
+) -> Result<Vec<Configured>, ConfigError> {
+    let mut out = Vec::new();
+    for entry in registry.entries() {
+        let name = entry.name();
+        let gains = match tables.iter().find(|(n, _)| *n == name) {
+            Some((_, value)) => {
+                entry.parse(&Table { name, value: value.clone(), text, file, joints, period_s, tau_max_nm })?
+            }
+            None => match entry.default_table() {
+                None => continue,
+                Some(default) => {
+                    let parsed = toml::de::DeTable::parse(default).map_err(|e| ConfigError {
+                        file: file.to_path_buf(),
+                        field: name.to_string(),
+                        reason: format!("the controller's default table does not parse: {}", e.message()),
+                    })?;
+                    let span = parsed.span();
+                    let value = toml::Spanned::new(span, toml::de::DeValue::Table(parsed.into_inner()));
+                    let gains =
+                        entry.parse(&Table { name, value, text: default, file, joints, period_s, tau_max_nm })?;
+                    if let Ok(t) = toml::from_str::<toml::Table>(default) {
+                        document.insert(name.to_string(), toml::Value::Table(t));
+                    }
+                    gains
+                }
+            },
+        };
+        out.push(Configured { entry: entry.clone(), gains });
     }
     Ok(out)
 }
