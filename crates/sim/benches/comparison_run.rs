@@ -6,16 +6,16 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use teleop_scenario::{ControllerKind, Scenario};
+use teleop_scenario::Scenario;
 
 fn comparison_run(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/comparison.toml");
     let scenario = Scenario::load(&path).expect("configs/comparison.toml loads");
     let mut group = c.benchmark_group("comparison 20 s run");
     group.sample_size(20);
-    for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
-        group.bench_function(kind.as_str(), |b| {
-            b.iter(|| black_box(teleop_sim::simulate(black_box(&scenario), kind).summary.ticks))
+    for kind in ["paper", "baseline"] {
+        group.bench_function(kind, |b| {
+            b.iter(|| black_box(teleop_sim::simulate(black_box(&scenario), kind).expect("the scenario has the controller").summary.ticks))
         });
     }
     group.finish();

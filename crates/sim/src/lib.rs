@@ -1,26 +1,29 @@
-//! `teleop-sim`: the deterministic in-process simulation. The same [`teleop_core::Side::tick`]
+//! `teleop-sim`: the deterministic in-process simulation. The same [`teleop_core::Side::step`]
 //! as the networked nodes, with a simulated clock and in-memory delay lines. Rows stream to a
 //! [`RowSink`] as they are produced and the metrics are accumulated online, so a run's memory
 //! does not grow with its duration. Same scenario and flags give a byte-identical `samples.csv`.
 
+pub mod columns;
 pub mod gains;
 pub mod run;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use teleop_core::controller::Controller as _;
-use teleop_core::{Accumulator, Robot, TickRecord, TorqueStats};
-use teleop_record::{CsvWriter, Row};
-use teleop_scenario::{ControllerKind, RawScenario, Scenario, Sides, WithRobot};
+use teleop_core::gains::GainReport;
+use teleop_core::{Accumulator, TorqueStats};
+use teleop_record::{CsvWriter, Row, SummaryError, Versioned};
+use teleop_scenario::{Configured, RobotKind, Scenario, Sides, WithRobot};
 
+pub use columns::{columns, header_for, SimRow};
 use gains::GainCheck;
-pub use run::{Pair, StepError};
+pub use run::{MixedExchange, Pair, StepError};
 
-/// The version of [`Summary`]'s layout in `summary.json`.
-pub const SUMMARY_SCHEMA_VERSION: u32 = 1;
+/// The version of [`Summary`]'s layout in `summary.json`. 2: `config` is the scenario document
+/// (every controller table included), `gain_check` has no `missing`.
+pub const SUMMARY_SCHEMA_VERSION: u32 = 2;
 
 /// Per-side values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,8 +71,14 @@ pub struct Summary {
     /// The wave channel's energy accounts, per receiving side (wave controller only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub passivity: Option<PerSide<ChannelSummary>>,
-    /// The scenario as parsed (flags applied), so that the run can be repeated from its summary.
-    pub config: RawScenario,
+    /// The scenario as run (flags and defaults applied, every controller table), so that the run
+    /// can be repeated from its summary (`teleop_scenario::Scenario::from_document`).
+    pub config: toml::Table,
+}
+
+impl Versioned for Summary {
+    const WHAT: &'static str = "simulation summary";
+    const SCHEMA_VERSION: u32 = SUMMARY_SCHEMA_VERSION;
 }
 
 /// One side's wave channel accounts over a run (per joint, J): what it sent, what it received
@@ -123,73 +132,31 @@ impl<const N: usize> ChannelTracker<N> {
     }
 }
 
-/// A `summary.json` (or `comparison.json`) could not be read as [`Summary`]s.
-#[derive(Debug, thiserror::Error)]
-pub enum SummaryError {
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("{path}: not a simulation summary: {source}")]
-    Parse { path: PathBuf, source: serde_json::Error },
-    #[error("{path}: summary schema version {found}, this build reads {SUMMARY_SCHEMA_VERSION}")]
-    Version { path: PathBuf, found: u32 },
-}
-
-/// Only the version, read before the rest so that a summary of another layout is refused as
-/// such rather than as malformed.
-#[derive(Deserialize)]
-struct Versioned {
-    schema_version: u32,
-}
-
 impl Summary {
     /// Read a `summary.json` written by `teleop sim`; a `schema_version` other than
     /// [`SUMMARY_SCHEMA_VERSION`] is refused.
     pub fn read(path: &Path) -> Result<Summary, SummaryError> {
-        let text = read_text(path)?;
-        let Versioned { schema_version } = parse(path, &text)?;
-        check_version(path, schema_version)?;
-        parse(path, &text)
-    }
-
-    /// Parse the JSON text of a summary (the version is not checked).
-    pub fn from_json(text: &str) -> Result<Summary, serde_json::Error> {
-        serde_json::from_str(text)
+        teleop_record::summary::read(path)
     }
 }
 
 /// What `comparison.json` of `teleop compare` holds: one [`Summary`] per controller, by the
-/// controller's name (`paper`, `baseline`).
+/// controller's name (`paper`, `baseline`, ...).
 pub type Comparison = BTreeMap<String, Summary>;
 
 /// Read a `comparison.json`; every summary in it must have [`SUMMARY_SCHEMA_VERSION`].
 pub fn read_comparison(path: &Path) -> Result<Comparison, SummaryError> {
-    let text = read_text(path)?;
-    let versions: BTreeMap<String, Versioned> = parse(path, &text)?;
-    for v in versions.values() {
-        check_version(path, v.schema_version)?;
-    }
-    parse(path, &text)
-}
-
-fn read_text(path: &Path) -> Result<String, SummaryError> {
-    std::fs::read_to_string(path).map_err(|source| SummaryError::Read { path: path.into(), source })
-}
-
-fn parse<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, SummaryError> {
-    serde_json::from_str(text).map_err(|source| SummaryError::Parse { path: path.into(), source })
-}
-
-fn check_version(path: &Path, found: u32) -> Result<(), SummaryError> {
-    if found == SUMMARY_SCHEMA_VERSION {
-        Ok(())
-    } else {
-        Err(SummaryError::Version { path: path.into(), found })
-    }
+    teleop_record::summary::read_map(path)
 }
 
 /// Where the rows of a run go, one call per tick, in order.
 pub trait RowSink {
     fn row(&mut self, values: &[f64]) -> std::io::Result<()>;
+
+    /// Whether the sink keeps rows at all (when not, the run does not build them).
+    fn wants_rows(&self) -> bool {
+        true
+    }
 }
 
 impl RowSink for CsvWriter {
@@ -205,6 +172,10 @@ pub struct Discard;
 impl RowSink for Discard {
     fn row(&mut self, _: &[f64]) -> std::io::Result<()> {
         Ok(())
+    }
+
+    fn wants_rows(&self) -> bool {
+        false
     }
 }
 
@@ -236,28 +207,15 @@ impl SimRun {
     }
 }
 
-/// The column names of `samples.csv` for `n` joints.
-pub fn header(n: usize) -> Vec<String> {
-    let mut h = vec!["t".to_string()];
-    for prefix in ["qm", "qs", "dqm", "dqs", "taum", "taus", "taubarm", "taubars", "em", "es"] {
-        h.extend((1..=n).map(|i| format!("{prefix}{i}")));
-    }
-    h.extend(["phi", "wm1", "wm2", "ws1", "ws2", "delay_m_s", "delay_s_s"].map(String::from));
-    h
-}
-
-/// The `samples.csv` header of a scenario.
-pub fn header_for(s: &Scenario) -> Vec<String> {
-    header(s.robot.joints())
-}
-
-/// Check the gains and run a scenario with a controller, keeping the rows in memory (see
-/// [`simulate_into`] for runs of any length).
-pub fn simulate(s: &Scenario, controller: ControllerKind) -> SimRun {
-    let gains = gains::GainReport::for_scenario(s, controller);
-    let mut rows = Collect { rows: Vec::with_capacity(header_for(s).len() * s.ticks() as usize) };
-    let summary = simulate_into(s, controller, &gains, &mut rows).expect("collecting rows in memory cannot fail");
-    SimRun { header: header_for(s), rows: rows.rows, summary }
+/// Check the gains and run a scenario with the controller named `controller`, keeping the rows in
+/// memory (see [`simulate_into`] for runs of any length).
+pub fn simulate(s: &Scenario, controller: &str) -> Result<SimRun, teleop_scenario::ConfigError> {
+    let configured = s.require_controller(controller)?;
+    let gains = s.check_gains(controller)?;
+    let header = header_for(s, configured);
+    let mut rows = Collect { rows: Vec::with_capacity(header.len() * s.ticks() as usize) };
+    let summary = simulate_into(s, configured, &gains, &mut rows).expect("collecting rows in memory cannot fail");
+    Ok(SimRun { header, rows: rows.rows, summary })
 }
 
 /// Run a scenario with a controller, handing each row to `sink` as it is produced. Deterministic:
@@ -265,8 +223,8 @@ pub fn simulate(s: &Scenario, controller: ControllerKind) -> SimRun {
 /// in [`Summary::failure`]; an error of the sink ends it with that error.
 pub fn simulate_into(
     s: &Scenario,
-    controller: ControllerKind,
-    gains: &gains::GainReport,
+    controller: &Configured,
+    gains: &GainReport,
     sink: &mut dyn RowSink,
 ) -> std::io::Result<Summary> {
     s.dispatch(Simulate { controller, gains, sink })
@@ -274,15 +232,15 @@ pub fn simulate_into(
 
 /// [`simulate_with`] for the scenario's robot.
 struct Simulate<'a> {
-    controller: ControllerKind,
-    gains: &'a gains::GainReport,
+    controller: &'a Configured,
+    gains: &'a GainReport,
     sink: &'a mut dyn RowSink,
 }
 
 impl WithRobot for Simulate<'_> {
     type Output = std::io::Result<Summary>;
 
-    fn with<const N: usize, R: Robot<N> + Clone>(self, s: &Scenario, sides: &Sides<N, R>) -> Self::Output {
+    fn with<const N: usize, R: RobotKind<N>>(self, s: &Scenario, sides: &Sides<N, R>) -> Self::Output {
         simulate_with(s, sides, self.controller, self.gains, self.sink)
     }
 }
@@ -309,17 +267,19 @@ impl StopCounter {
     }
 }
 
-fn simulate_with<const N: usize, R: Robot<N> + Clone>(
+fn simulate_with<const N: usize, R: RobotKind<N>>(
     s: &Scenario,
     sides: &Sides<N, R>,
-    controller: ControllerKind,
-    gains: &gains::GainReport,
+    controller: &Configured,
+    gains: &GainReport,
     sink: &mut dyn RowSink,
 ) -> std::io::Result<Summary> {
     let started = Instant::now();
     let ticks = s.ticks();
     let limits = sides.robot.joint_limits();
     let mut pair = Pair::<N, R>::new(s, sides, controller);
+    let table = columns::<N>(s, controller);
+    let rows = sink.wants_rows();
     let mut sync = Accumulator::new(N);
     let mut em = Accumulator::new(N);
     let mut es = Accumulator::new(N);
@@ -334,13 +294,23 @@ fn simulate_with<const N: usize, R: Robot<N> + Clone>(
     let mut done = 0u64;
     for k in 0..ticks {
         let (m, sl) = match pair.step() {
-            Ok(r) => r,
+            Ok((m, s)) => (m.record, s.record),
             Err(e) => {
                 failure = Some(e.to_string());
                 break;
             }
         };
-        sink.row(row(&m, &sl, s).values())?;
+        if rows {
+            let view = SimRow {
+                master: m,
+                slave: sl,
+                delay_m_s: s.delay_master_to_slave.delay_at(m.t),
+                delay_s_s: s.delay_slave_to_master.delay_at(m.t),
+            };
+            let mut row = Row::default();
+            table.fill(&view, &mut row);
+            sink.row(row.values())?;
+        }
         if k >= half {
             sync.add((0..N).map(|i| m.state.q[i] - sl.state.q[i]));
             em.add(m.error.iter().copied());
@@ -354,7 +324,7 @@ fn simulate_with<const N: usize, R: Robot<N> + Clone>(
             range_m[i] = [range_m[i][0].min(m.state.q[i]), range_m[i][1].max(m.state.q[i])];
             range_s[i] = [range_s[i][0].min(sl.state.q[i]), range_s[i][1].max(sl.state.q[i])];
         }
-        if let (Some(em), Some(es)) = (pair.master.controller.energy(), pair.slave.controller.energy()) {
+        if let (Some(em), Some(es)) = (pair.master.channel_energy(), pair.slave.channel_energy()) {
             channel_m.add(em, es.sent);
             channel_s.add(es, em.sent);
         }
@@ -369,7 +339,7 @@ fn simulate_with<const N: usize, R: Robot<N> + Clone>(
     Ok(Summary {
         schema_version: SUMMARY_SCHEMA_VERSION,
         scenario: s.name.clone(),
-        controller: controller.as_str().to_string(),
+        controller: controller.name().to_string(),
         robot: sides.robot.name().to_string(),
         joints: N,
         duration_s: simulated,
@@ -392,31 +362,10 @@ fn simulate_with<const N: usize, R: Robot<N> + Clone>(
         failure,
         gains_proven: gains.proven(),
         scenario_file: s.source.display().to_string(),
-        gain_check: gains.summary(),
+        gain_check: GainCheck::of(controller.name(), gains),
         passivity,
-        config: s.raw.clone(),
+        config: s.document.clone(),
     })
-}
-
-/// One `samples.csv` row (see [`header`]), on the stack.
-fn row<const N: usize>(m: &TickRecord<N>, s: &TickRecord<N>, sc: &Scenario) -> Row {
-    let mut row = Row::default();
-    row.push(m.t);
-    row.extend(m.state.q.iter().copied());
-    row.extend(s.state.q.iter().copied());
-    row.extend(m.state.qd.iter().copied());
-    row.extend(s.state.qd.iter().copied());
-    row.extend(m.command.tau.iter().copied());
-    row.extend(s.command.tau.iter().copied());
-    row.extend(m.command.taubar.iter().copied());
-    row.extend(s.command.taubar.iter().copied());
-    row.extend(m.error.iter().copied());
-    row.extend(s.error.iter().copied());
-    row.push(s.state.phi);
-    row.extend([m.diagnostics.w1, m.diagnostics.w2, s.diagnostics.w1, s.diagnostics.w2]);
-    row.push(sc.delay_master_to_slave.delay_at(m.t));
-    row.push(sc.delay_slave_to_master.delay_at(m.t));
-    row
 }
 
 #[cfg(test)]
@@ -427,7 +376,7 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/comparison.toml");
         let mut s = Scenario::load(&path).expect("the shipped scenario loads");
         s.set_duration(0.1).expect("a valid duration");
-        simulate(&s, ControllerKind::Paper).summary
+        simulate(&s, "paper").expect("the scenario has the paper's gains").summary
     }
 
     #[test]
@@ -441,14 +390,10 @@ mod tests {
         assert_eq!(back.rms_sync_error_rad.len(), s.rms_sync_error_rad.len());
 
         let mut newer = serde_json::to_value(&s).expect("serializes");
-        newer["schema_version"] = 2.into();
+        newer["schema_version"] = 9.into();
         newer.as_object_mut().expect("an object").remove("ticks");
         teleop_record::write_json(&path, &newer).expect("writes");
-        assert!(matches!(Summary::read(&path), Err(SummaryError::Version { found: 2, .. })));
-
-        std::fs::write(&path, "{ not json").expect("writes");
-        assert!(matches!(Summary::read(&path), Err(SummaryError::Parse { .. })));
-        assert!(matches!(Summary::read(&dir.path().join("absent.json")), Err(SummaryError::Read { .. })));
+        assert!(matches!(Summary::read(&path), Err(SummaryError::Version { found: 9, .. })));
     }
 
     #[test]
@@ -463,5 +408,15 @@ mod tests {
         v["paper"]["schema_version"] = 7.into();
         teleop_record::write_json(&path, &v).expect("writes");
         assert!(matches!(read_comparison(&path), Err(SummaryError::Version { found: 7, .. })));
+    }
+
+    #[test]
+    fn a_run_repeats_from_the_config_in_its_summary() {
+        let s = short_run();
+        let again = Scenario::from_document(&s.config, Path::new("summary.json"), &teleop_scenario::Registry::builtin())
+            .expect("the echo is a scenario");
+        assert_eq!((again.duration_s, again.controller.as_str()), (0.1, "paper"));
+        let r = simulate(&again, "paper").expect("runs").summary;
+        assert_eq!(r.rms_sync_error_rad, s.rms_sync_error_rad);
     }
 }

@@ -1,10 +1,11 @@
 //! The in-process runner: a master and a slave [`Side`] ticking on a simulated clock, each
-//! direction delayed by a [`DelayLine`] with the receiver's lookup rule (MODEL.md section 6).
+//! direction delayed by a [`DelayLine`] with the receiver's lookup rule (docs/MODEL.md section
+//! 6.2). The order within a side's tick is [`Side::step`]'s, the nodes' too; the pair only finds
+//! each side's remote sample and carries what each side sends.
 
-use teleop_core::controller::Controller;
 use teleop_core::plant::PlantError;
-use teleop_core::{DelayLine, DelayProfile, JointSample, Robot, Side, SideName, TickRecord, Vector};
-use teleop_scenario::{ControllerKind, Scenario, Sides};
+use teleop_core::{DelayLine, DelayProfile, Drive, ExchangeKind, JointSample, Remote, Side, SideName, Step, Vector};
+use teleop_scenario::{Configured, RobotKind, Runner, Scenario, Sides};
 
 /// A run stopped early: the plant failed numerically on one side.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -16,8 +17,16 @@ pub struct StepError {
     pub source: PlantError,
 }
 
+/// The two sides of a pair exchange different things (one state, one waves).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the master exchanges {} samples and the slave {}: a link carries one kind", master.as_str(), slave.as_str())]
+pub struct MixedExchange {
+    pub master: ExchangeKind,
+    pub slave: ExchangeKind,
+}
+
 /// What travels through a delay line: the sample, its sequence number (the tick that sent it),
-/// and, for a wave controller, the sender's cumulative sent energy through it (per joint), from
+/// and, for a wave exchange, the sender's cumulative sent energy through it (per joint), from
 /// which the receiver's energy guard is credited exactly.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Sent<const N: usize> {
@@ -37,39 +46,40 @@ pub struct Pair<const N: usize, R> {
     slave_initial: JointSample<N>,
     delay_to_slave: DelayProfile,
     delay_to_master: DelayProfile,
+    exchange: ExchangeKind,
     dt: f64,
     tick: u64,
-    /// Both controllers send waves: look up before sending (CONTROLLERS.md 2.6).
-    wave: bool,
 }
 
-impl<const N: usize, R: Robot<N> + Clone> Pair<N, R> {
-    pub fn new(s: &Scenario, sides: &Sides<N, R>, kind: ControllerKind) -> Self {
-        let master = s.side_for(sides, SideName::Master, kind);
-        let slave = s.side_for(sides, SideName::Slave, kind);
-        // What each receiver uses before any sample qualifies: the other side's initial state
-        // (for waves, its initial position and a zero wave).
-        let master_initial = s.initial_remote_for(sides, SideName::Slave, kind);
-        let slave_initial = s.initial_remote_for(sides, SideName::Master, kind);
-        Self::with_sides(s, master, slave, master_initial, slave_initial)
+impl<const N: usize, R: RobotKind<N>> Pair<N, R> {
+    /// Both sides of the scenario with `controller`.
+    pub fn new(s: &Scenario, sides: &Sides<N, R>, controller: &Configured) -> Self {
+        let master = s.side_for(sides, SideName::Master, controller, Runner::Simulation);
+        let slave = s.side_for(sides, SideName::Slave, controller, Runner::Simulation);
+        let (m0, s0) = (sides.master.initial, sides.slave.initial);
+        let exchange = master.exchange();
+        Self::with_sides(s, master, slave, exchange.placeholder(&m0), exchange.placeholder(&s0))
+            .expect("both sides run one controller, so they exchange one kind")
     }
 
-    /// A pair of sides built elsewhere (an example or a test with a controller of its own), on
-    /// this scenario's delays and period. `*_initial` are what each side *sends* before its first
-    /// sample is due, i.e. what the other side uses before any qualifies. Whether the pair runs
-    /// the look-up-then-send order of the wave controllers is the master controller's
-    /// [`Controller::sends_wave`].
+    /// A pair of sides built elsewhere (a test with a controller of its own), on this scenario's
+    /// delays and period. `*_initial` are what each side *sends* before its first sample is due,
+    /// i.e. what the other side uses before any qualifies
+    /// ([`ExchangeKind::placeholder`] of its initial state).
     pub fn with_sides(
         s: &Scenario,
         master: Side<N, R>,
         slave: Side<N, R>,
         master_initial: JointSample<N>,
         slave_initial: JointSample<N>,
-    ) -> Self {
+    ) -> Result<Self, MixedExchange> {
+        let exchange = master.exchange();
+        if slave.exchange() != exchange {
+            return Err(MixedExchange { master: exchange, slave: slave.exchange() });
+        }
         let dt = s.period_s();
-        let wave = master.controller.sends_wave();
         let fill = |sample| Sent { sample, seq: 0, energy: Vector::<N>::zeros() };
-        Pair {
+        Ok(Pair {
             to_slave: DelayLine::with_capacity(
                 DelayLine::<Sent<N>>::capacity_for(&s.delay_master_to_slave, dt),
                 fill(master_initial),
@@ -84,10 +94,10 @@ impl<const N: usize, R: Robot<N> + Clone> Pair<N, R> {
             slave_initial,
             delay_to_slave: s.delay_master_to_slave.clone(),
             delay_to_master: s.delay_slave_to_master.clone(),
+            exchange,
             dt,
             tick: 0,
-            wave,
-        }
+        })
     }
 
     /// Time of the next tick: `k dt`, computed from the tick count (no accumulated rounding).
@@ -95,75 +105,53 @@ impl<const N: usize, R: Robot<N> + Clone> Pair<N, R> {
         self.tick as f64 * self.dt
     }
 
-    /// One tick of both sides. State controllers: both send their state at `t_k`, then each
-    /// looks up the newest remote sample with `t_send <= t_k - T(t_k)` (the other's initial state
-    /// before any). Wave controllers: look up first (samples sent at `t_{k-1}` or earlier), then
-    /// send what the tick computed ([`Pair::step_wave`]).
-    pub fn step(&mut self) -> Result<(TickRecord<N>, TickRecord<N>), StepError> {
-        if self.wave {
-            return self.step_wave();
+    /// One tick of both sides. Each side's sample of this tick enters its line before the look-up
+    /// when the exchange sends before the tick (state: at zero delay the peer uses it in this
+    /// tick), after both steps otherwise (waves: look up, compute, then send). Each side looks up
+    /// the newest remote sample with `t_send <= t_k - T(t_k)` (the other's placeholder before
+    /// any), is credited through it (waves), and steps.
+    pub fn step(&mut self) -> Result<(Step<N>, Step<N>), StepError> {
+        let t = self.time();
+        let seq = self.tick;
+        let early = self.exchange.sends_before_tick();
+        if early {
+            let (m, s) = (self.master.sample(), self.slave.sample());
+            self.to_slave.push(t, sent(&self.master, m, seq));
+            self.to_master.push(t, sent(&self.slave, s, seq));
         }
-        let t = self.time();
-        let seq = self.tick;
-        let zero = Vector::<N>::zeros();
-        self.to_slave.push(t, Sent { sample: self.master.sample(), seq, energy: zero });
-        self.to_master.push(t, Sent { sample: self.slave.sample(), seq, energy: zero });
-        let for_slave = self.to_slave.lookup(t, &self.delay_to_slave).map_or(self.master_initial, |(_, s)| s.sample);
-        let for_master = self.to_master.lookup(t, &self.delay_to_master).map_or(self.slave_initial, |(_, s)| s.sample);
-        let err = |side, source| StepError { side, tick: self.tick, t, source };
-        let m = self.master.tick(t, &for_master).map_err(|e| err(SideName::Master, e))?;
-        let s = self.slave.tick(t, &for_slave).map_err(|e| err(SideName::Slave, e))?;
-        self.tick += 1;
-        Ok((m, s))
-    }
-
-    /// The tick of CONTROLLERS.md 2.6 for both sides: look up the newest qualifying sample
-    /// (sent at `t_{k-1}` or earlier: this tick's are not in the lines yet), credit the guard
-    /// with the sender's cumulative energy through it (the simulation knows it exactly), name its
-    /// send time (for an estimated rate gain), compute the outgoing wave from the same
-    /// observation, tick (torque, plant, update), then send `(q_k, w_out)` stamped `t_k` with the
-    /// sender's `E_sent` after its update.
-    fn step_wave(&mut self) -> Result<(TickRecord<N>, TickRecord<N>), StepError> {
-        let t = self.time();
-        let seq = self.tick;
         let for_slave = self.to_slave.lookup(t, &self.delay_to_slave);
         let for_master = self.to_master.lookup(t, &self.delay_to_master);
-        let remote_m = receive(&mut self.master, t, for_master, self.slave_initial);
-        let remote_s = receive(&mut self.slave, t, for_slave, self.master_initial);
-        let own_m = self.master.sample();
-        let own_s = self.slave.sample();
-        let out_m = self.master.outgoing(t, &remote_m).unwrap_or(own_m.qd);
-        let out_s = self.slave.outgoing(t, &remote_s).unwrap_or(own_s.qd);
-        let err = |side, source| StepError { side, tick: self.tick, t, source };
-        let m = self.master.tick(t, &remote_m).map_err(|e| err(SideName::Master, e))?;
-        let s = self.slave.tick(t, &remote_s).map_err(|e| err(SideName::Slave, e))?;
-        let sent = |side: &Side<N, R>| side.controller.energy().map_or(Vector::<N>::zeros(), |e| e.sent);
-        let energy_m = sent(&self.master);
-        let energy_s = sent(&self.slave);
-        self.to_slave.push(t, Sent { sample: JointSample { q: own_m.q, qd: out_m }, seq, energy: energy_m });
-        self.to_master.push(t, Sent { sample: JointSample { q: own_s.q, qd: out_s }, seq, energy: energy_s });
+        let remote_m = receive(&mut self.master, for_master, self.slave_initial);
+        let remote_s = receive(&mut self.slave, for_slave, self.master_initial);
+        let err = |side, source| StepError { side, tick: seq, t, source };
+        let m = self.master.step(t, &remote_m, Drive::Control).map_err(|e| err(SideName::Master, e))?;
+        let s = self.slave.step(t, &remote_s, Drive::Control).map_err(|e| err(SideName::Slave, e))?;
+        if !early {
+            self.to_slave.push(t, sent(&self.master, m.sent, seq));
+            self.to_master.push(t, sent(&self.slave, s.sent, seq));
+        }
         self.tick += 1;
         Ok((m, s))
     }
 }
 
-/// A wave receiver's look-up result: credit through it, name its send time, and return the
-/// sample to use (`initial` before any qualifies).
-fn receive<const N: usize, R: Robot<N>>(
+/// A sample as it enters a line, with the sender's `E_sent` through it (zero for state).
+fn sent<const N: usize, R: RobotKind<N>>(side: &Side<N, R>, sample: JointSample<N>, seq: u64) -> Sent<N> {
+    Sent { sample, seq, energy: side.channel_energy().map_or(Vector::<N>::zeros(), |e| e.sent) }
+}
+
+/// A receiver's look-up result: credit through it (waves), and the remote sample with its send
+/// time (`initial` before any qualifies).
+fn receive<const N: usize, R: RobotKind<N>>(
     side: &mut Side<N, R>,
-    t: f64,
     found: Option<(f64, Sent<N>)>,
     initial: JointSample<N>,
-) -> JointSample<N> {
+) -> Remote<N> {
     match found {
         Some((t_send, sent)) => {
-            side.controller.credit_through(sent.seq, &sent.energy);
-            side.controller.sample_in_use(t, Some(t_send));
-            sent.sample
+            side.credit_through(sent.seq, &sent.energy);
+            Remote::new(sent.sample, Some(t_send))
         }
-        None => {
-            side.controller.sample_in_use(t, None);
-            initial
-        }
+        None => Remote::new(initial, None),
     }
 }

@@ -4,9 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use teleop_core::controller::Controller as _;
 use teleop_core::{Phantom, TickRecord, Vector};
-use teleop_scenario::{ControllerKind, Scenario, Setup};
+use teleop_scenario::{Scenario, Setup};
 use teleop_sim::{simulate, Pair};
 
 fn config(name: &str) -> PathBuf {
@@ -34,9 +33,9 @@ fn zero_delay() -> Scenario {
     s
 }
 
-fn pair(s: &Scenario, kind: ControllerKind) -> Pair<3, Phantom> {
+fn pair(s: &Scenario, name: &str) -> Pair<3, Phantom> {
     let Setup::Phantom(sides) = &s.setup else { panic!("a PHANToM scenario") };
-    Pair::new(s, sides, kind)
+    Pair::new(s, sides, s.require_controller(name).expect("the scenario has the controller"))
 }
 
 /// With `T = 0`, a wave side's sample at tick `k` is the other's of tick `k - 1` (its position
@@ -46,10 +45,10 @@ fn pair(s: &Scenario, kind: ControllerKind) -> Pair<3, Phantom> {
 #[test]
 fn wave_looks_up_before_it_sends_and_state_controllers_do_not() {
     let s = zero_delay();
-    let mut p = pair(&s, ControllerKind::Wave);
+    let mut p = pair(&s, "wave");
     let mut prev: Option<(TickRecord<3>, TickRecord<3>)> = None;
     for k in 0..s.ticks() {
-        let (m, sl) = p.step().expect("plant");
+        let (m, sl) = p.step().map(|(m, s)| (m.record, s.record)).expect("plant");
         match prev {
             None => {
                 assert_eq!(sl.remote.q, Vector::<3>::zeros(), "the master's initial position");
@@ -67,9 +66,9 @@ fn wave_looks_up_before_it_sends_and_state_controllers_do_not() {
         }
         prev = Some((m, sl));
     }
-    let mut p = pair(&s, ControllerKind::Pd);
+    let mut p = pair(&s, "pd");
     for k in 0..50 {
-        let (m, sl) = p.step().expect("plant");
+        let (m, sl) = p.step().map(|(m, s)| (m.record, s.record)).expect("plant");
         assert_eq!(sl.remote.q, m.state.q, "tick {k}: pd at T = 0 uses the master's state of this tick");
         assert_eq!(sl.remote.qd, m.state.qd, "tick {k}");
     }
@@ -81,19 +80,19 @@ fn wave_looks_up_before_it_sends_and_state_controllers_do_not() {
 #[test]
 fn wave_energy_accounts_every_tick() {
     let s = Scenario::load(&config("comparison")).expect("loads");
-    let mut p = pair(&s, ControllerKind::Wave);
+    let mut p = pair(&s, "wave");
     let mut least = f64::INFINITY;
     for _ in 0..s.ticks() {
         p.step().expect("plant");
-        let em = p.master.controller.energy().expect("wave accounts");
-        let es = p.slave.controller.energy().expect("wave accounts");
+        let em = p.master.channel_energy().expect("wave accounts");
+        let es = p.slave.channel_energy().expect("wave accounts");
         for i in 0..3 {
             least = least.min(es.sent[i] - em.received[i]).min(em.sent[i] - es.received[i]);
             assert!(em.reservoir[i] >= 0.0 && es.reservoir[i] >= 0.0, "{em:?} {es:?}");
         }
     }
     assert!(least >= 0.0, "least E_sent - E_recv {least:e}");
-    let em = p.master.controller.energy().expect("accounts");
+    let em = p.master.channel_energy().expect("accounts");
     assert!(em.received.min() > 1e-4, "the channel carried energy: {em:?}");
 }
 
@@ -104,11 +103,11 @@ fn pd_and_wave_on_every_phantom_scenario() {
     for name in ["comparison", "comparison-nopayload", "free-motion", "obstacle"] {
         let s = Scenario::load(&config(name)).expect("loads");
         assert_eq!(
-            s.controllers(),
-            [ControllerKind::Paper, ControllerKind::Baseline, ControllerKind::Pd, ControllerKind::Wave]
+            s.controller_names(),
+            ["paper", "baseline", "pd", "wave"]
         );
-        for kind in [ControllerKind::Pd, ControllerKind::Wave] {
-            let run = simulate(&s, kind).summary;
+        for kind in ["pd", "wave"] {
+            let run = simulate(&s, kind).expect("the scenario has the controller").summary;
             assert_eq!(run.failure, None, "{name} {kind:?}");
             assert!(run.gains_proven, "{name} {kind:?}");
             assert!(run.rms_sync_error_rad.iter().all(|e| *e < 0.25), "{name} {kind:?}: {:?}", run.rms_sync_error_rad);
@@ -118,6 +117,6 @@ fn pd_and_wave_on_every_phantom_scenario() {
         }
     }
     let planar = Scenario::load(&config("planar-free-motion")).expect("loads");
-    assert_eq!(planar.controllers(), [ControllerKind::Paper, ControllerKind::Baseline]);
-    assert!(planar.require_controller(ControllerKind::Wave).is_err());
+    assert_eq!(planar.controller_names(), ["paper", "baseline"]);
+    assert!(planar.require_controller("wave").is_err());
 }

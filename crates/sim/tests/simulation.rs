@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use teleop_core::DelayProfile;
 use teleop_record as output;
-use teleop_scenario::{ControllerKind, Scenario};
-use teleop_sim::{header, simulate, SimRun};
+use teleop_scenario::Scenario;
+use teleop_sim::{header_for, simulate, SimRun};
 
 fn configs_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -86,9 +86,9 @@ fn assert_close(what: &str, a: f64, b: f64, tol: f64) {
 #[test]
 fn two_runs_are_bitwise_identical() {
     let s = load_short("comparison", 2.0);
-    for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
-        let a = simulate(&s, kind);
-        let b = simulate(&s, kind);
+    for kind in ["paper", "baseline"] {
+        let a = simulate(&s, kind).expect("the scenario has the controller");
+        let b = simulate(&s, kind).expect("the scenario has the controller");
         assert_eq!(a.header, b.header);
         assert_eq!(a.rows.len(), b.rows.len());
         assert_eq!(a.row_count(), 1000, "2 s at 2 ms");
@@ -114,12 +114,12 @@ fn two_runs_are_bitwise_identical() {
 #[test]
 fn write_csv_is_byte_identical_and_round_trips() {
     let s = load_short("comparison", 2.0);
-    let run = simulate(&s, ControllerKind::Paper);
+    let run = simulate(&s, "paper").expect("the scenario has the controller");
     let dir = tempfile::tempdir().unwrap();
     let (p1, p2) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
     output::write_csv(&p1, &run.header, &run.rows).unwrap();
     // A second, independent run written to another file.
-    let again = simulate(&s, ControllerKind::Paper);
+    let again = simulate(&s, "paper").expect("the scenario has the controller");
     output::write_csv(&p2, &again.header, &again.rows).unwrap();
     let (b1, b2) = (std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
     assert!(b1 == b2, "samples CSV differs between two runs");
@@ -144,7 +144,8 @@ fn write_csv_is_byte_identical_and_round_trips() {
 
 #[test]
 fn header_names_the_columns() {
-    let h = header(3);
+    let comparison = load_short("comparison", 0.1);
+    let h = header_for(&comparison, comparison.require_controller("paper").expect("paper"));
     let want: Vec<String> = std::iter::once("t".to_string())
         .chain(["qm", "qs", "taum", "taus", "em", "es"].iter().flat_map(|p| (1..=3).map(move |i| format!("{p}{i}"))))
         .collect();
@@ -157,7 +158,8 @@ fn header_names_the_columns() {
     sorted.dedup();
     assert_eq!(sorted.len(), h.len(), "duplicate column names in {h:?}");
 
-    let h2 = header(2);
+    let planar = load("planar-free-motion");
+    let h2 = header_for(&planar, planar.require_controller("paper").expect("paper"));
     for w in ["qm1", "qm2", "qs2", "taum2", "taus2", "em2", "es2"] {
         assert!(h2.contains(&w.to_string()), "header(2) lacks {w}");
     }
@@ -165,8 +167,13 @@ fn header_names_the_columns() {
         assert!(!h2.contains(&w.to_string()), "header(2) has {w}");
     }
     // The run's header is the same function's.
-    let run = simulate(&load_short("comparison", 0.1), ControllerKind::Paper);
+    let run = simulate(&comparison, "paper").expect("the scenario has the controller");
     assert_eq!(run.header, h);
+    // Every controller of a scenario writes the same columns (the paper's estimates are 0 for
+    // the others), so runs line up column by column.
+    for name in comparison.controller_names() {
+        assert_eq!(header_for(&comparison, comparison.require_controller(name).expect("has it")), h, "{name}");
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -179,9 +186,9 @@ fn torque_never_exceeds_tau_max() {
     for path in shipped_configs() {
         let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let n = s.robot.joints();
-        for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
-            let run = simulate(&s, kind);
-            let what = format!("{} / {}", s.name, kind.as_str());
+        for kind in ["paper", "baseline"] {
+            let run = simulate(&s, kind).expect("the scenario has the controller");
+            let what = format!("{} / {}", s.name, kind);
             assert_eq!(run.summary.failure, None, "{what}");
             assert_eq!(run.row_count() as u64, s.ticks(), "{what}: rows");
             assert!(run.rows.iter().all(|x| x.is_finite()), "{what}: non-finite value");
@@ -207,25 +214,25 @@ fn summary_matches_rows() {
     // is 0 there; a run with tau_M = 0.1 saturates part of the time and checks the count itself.
     let mut saturating = 0;
     for (name, kind, tau_max) in [
-        ("comparison", ControllerKind::Paper, None),
-        ("comparison", ControllerKind::Baseline, None),
-        ("planar-free-motion", ControllerKind::Paper, None),
-        ("comparison", ControllerKind::Paper, Some(0.1)),
+        ("comparison", "paper", None),
+        ("comparison", "baseline", None),
+        ("planar-free-motion", "paper", None),
+        ("comparison", "paper", Some(0.1)),
     ] {
         let mut s = load(name);
         if let Some(t) = tau_max {
             s.tau_max_nm = t;
         }
-        let run = simulate(&s, kind);
+        let run = simulate(&s, kind).expect("the scenario has the controller");
         let sum = &run.summary;
         let t = Table::new(&run);
         let n = s.robot.joints();
         let rows = t.rows();
-        let what = format!("{name} / {} / tau_M {}", kind.as_str(), s.tau_max_nm);
+        let what = format!("{name} / {} / tau_M {}", kind, s.tau_max_nm);
         assert_eq!(sum.joints, n);
         assert_eq!(sum.ticks, rows as u64);
         assert_close(&format!("{what}: duration"), sum.duration_s, rows as f64 * s.period_s(), 1e-9);
-        assert_eq!(sum.controller, kind.as_str());
+        assert_eq!(sum.controller, kind);
         assert_eq!(sum.scenario, s.name);
         assert_eq!(sum.tau_max_nm, s.tau_max_nm);
 
@@ -268,7 +275,7 @@ fn summary_matches_rows() {
 #[test]
 fn time_and_delay_columns() {
     let s = load_short("comparison", 2.0);
-    let run = simulate(&s, ControllerKind::Paper);
+    let run = simulate(&s, "paper").expect("the scenario has the controller");
     let t = Table::new(&run);
     let time = t.col("t");
     let dm = t.col("delay_m_s");
@@ -294,8 +301,8 @@ fn time_and_delay_columns() {
 #[test]
 fn comparison_paper_beats_baseline_on_every_joint() {
     let s = load("comparison");
-    let p = simulate(&s, ControllerKind::Paper).summary;
-    let b = simulate(&s, ControllerKind::Baseline).summary;
+    let p = simulate(&s, "paper").expect("the scenario has the controller").summary;
+    let b = simulate(&s, "baseline").expect("the scenario has the controller").summary;
     for i in 0..3 {
         assert!(
             p.rms_sync_error_rad[i] < b.rms_sync_error_rad[i],
@@ -311,8 +318,8 @@ fn comparison_paper_beats_baseline_on_every_joint() {
 /// slave goes past 0.2 rad without it, and the master is pushed back by the wall.
 #[test]
 fn obstacle_stops_slave_and_pushes_master_back() {
-    let obstacle = simulate(&load("obstacle"), ControllerKind::Paper);
-    let free = simulate(&load("free-motion"), ControllerKind::Paper);
+    let obstacle = simulate(&load("obstacle"), "paper").expect("the scenario has the controller");
+    let free = simulate(&load("free-motion"), "paper").expect("the scenario has the controller");
     let (to, tf) = (Table::new(&obstacle), Table::new(&free));
     let slave_obstacle = max_of(&to.col("qs1"));
     let slave_free = max_of(&tf.col("qs1"));
@@ -329,8 +336,8 @@ fn obstacle_stops_slave_and_pushes_master_back() {
 /// than with it.
 #[test]
 fn baseline_suffers_from_the_payload() {
-    let with = simulate(&load("comparison"), ControllerKind::Baseline).summary;
-    let without = simulate(&load("comparison-nopayload"), ControllerKind::Baseline).summary;
+    let with = simulate(&load("comparison"), "baseline").expect("the scenario has the controller").summary;
+    let without = simulate(&load("comparison-nopayload"), "baseline").expect("the scenario has the controller").summary;
     let (a, b) = (with.rms_sync_error_rad[1], without.rms_sync_error_rad[1]);
     assert!(3.0 * b <= a, "joint 2 RMS sync: without payload {b}, with payload {a} (ratio {})", a / b);
 }
@@ -340,8 +347,9 @@ fn baseline_suffers_from_the_payload() {
 fn planar_runs_with_two_joints() {
     let s = load("planar-free-motion");
     assert_eq!(s.robot.joints(), 2);
-    let run = simulate(&s, ControllerKind::Paper);
-    assert_eq!(run.header, header(2));
+    let run = simulate(&s, "paper").expect("the scenario has the controller");
+    assert_eq!(run.header, header_for(&s, s.require_controller("paper").expect("paper")));
+    assert_eq!(run.header.len(), 1 + 10 * 2 + 1 + 4 + 2);
     assert_eq!(run.summary.joints, 2);
     assert_eq!(run.summary.failure, None);
     assert_eq!(run.summary.rms_sync_error_rad.len(), 2);
@@ -362,15 +370,15 @@ fn zero_delay_tracks_better_than_paper_delays() {
     let mut undelayed = delayed.clone();
     undelayed.delay_master_to_slave = DelayProfile::Constant { delay_s: 0.0 };
     undelayed.delay_slave_to_master = DelayProfile::Constant { delay_s: 0.0 };
-    for kind in [ControllerKind::Paper, ControllerKind::Baseline] {
-        let d = simulate(&delayed, kind).summary;
-        let z = simulate(&undelayed, kind).summary;
+    for kind in ["paper", "baseline"] {
+        let d = simulate(&delayed, kind).expect("the scenario has the controller").summary;
+        let z = simulate(&undelayed, kind).expect("the scenario has the controller").summary;
         assert_eq!(z.failure, None);
         for i in 0..3 {
             assert!(
                 z.rms_sync_error_rad[i] < d.rms_sync_error_rad[i],
                 "{}: joint {}: zero delay {} !< paper delays {}",
-                kind.as_str(),
+                kind,
                 i + 1,
                 z.rms_sync_error_rad[i],
                 d.rms_sync_error_rad[i]
