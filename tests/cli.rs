@@ -4,6 +4,7 @@ use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::util::api;
 use crate::util::proc::session_time_s;
 use crate::util::proxy_counts::ProxyCounts;
 use crate::util::{
@@ -55,7 +56,7 @@ fn sim_writes_samples_summary_and_plots() {
     let dur = summary.duration_s;
     assert!((dur - 2.0).abs() < 1e-9, "duration_s = {dur}");
     assert_eq!(summary.rms_sync_error_rad.len(), 3);
-    assert_eq!(summary.config.duration_s, 2.0, "config echoes the --duration override");
+    assert_eq!(api::scenario_of(&summary.config).duration_s, 2.0, "config echoes the --duration override");
     assert!(summary.gain_check.proven);
     let tau_max = summary.tau_max_nm;
     for side in ["master", "slave"] {

@@ -1,11 +1,10 @@
-//! The controllers of issue 9 (P+d, wave variables) through the executables: the three-process
+//! P+d and wave variables through the executables: the three-process
 //! demo with each (its networked results held to the simulation as the paper's controller is),
 //! wave's energy guard on every shipped scenario, the gain checks' text, and `teleop compare`
 //! with every controller a scenario has.
 
 use std::path::{Path, PathBuf};
 
-use crate::util::api::{kind_sequence_second_field, MasterTick};
 use crate::util::figures::assert_networked_run;
 use crate::util::{comparison_with, config, path_str, serial, teleop, Comparison, Ports, SimSummary, Trio};
 
@@ -244,52 +243,4 @@ fn compare_runs_every_controller_the_scenario_has() {
             run.rms_sync_error_rad
         );
     }
-}
-
-/// A wave master whose peer stays silent: it sends master waves (kind 3), non-zero while it
-/// tracks the peer's initial position during the startup grace (the operator moves it), and a
-/// zero wave from the tick its watchdog goes safe (PROTOCOL.md "Wave kinds").
-#[test]
-fn a_wave_node_sends_a_zero_wave_when_safe() {
-    let _cores = crate::util::guard::shared();
-    let sock = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let peer = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind peer");
-    peer.set_nonblocking(true).expect("non-blocking");
-    let dir = tempfile::tempdir().expect("temp dir");
-    let mut node = MasterTick::with_controller(
-        &config("comparison"),
-        Some("wave"),
-        sock,
-        peer.local_addr().expect("addr"),
-        [3; 32],
-        dir.path(),
-    );
-    let mut buf = [0u8; 512];
-    let (mut tracking_nonzero, mut safe_sent, mut went_safe_at) = (0u64, 0u64, None);
-    let mut states = Vec::new();
-    for k in 0..1000u64 {
-        node.tick(k, 0);
-        node.drain_events();
-        // The state the tick's watchdog step chose, which governed its send.
-        states.push(node.link_state());
-        while let Ok((n, _)) = peer.recv_from(&mut buf) {
-            let (kind, seq, wave) = kind_sequence_second_field(&buf[..n]).expect("decodes");
-            assert_eq!(kind, 3, "a master wave");
-            let k = seq;
-            match states[seq as usize] {
-                "tracking" => tracking_nonzero += u64::from(wave.iter().any(|w| *w != 0.0)),
-                "safe" => {
-                    went_safe_at.get_or_insert(k);
-                    assert!(wave.iter().all(|w| *w == 0.0), "tick {k}: safe, but wave {wave:?}");
-                    safe_sent += 1;
-                }
-                other => panic!("tick {k}: state {other} with a silent peer"),
-            }
-        }
-    }
-    // The startup grace is 1 s (500 ticks) in comparison.toml.
-    assert_eq!(went_safe_at, Some(500), "went safe at {went_safe_at:?}");
-    assert!(tracking_nonzero > 400, "{tracking_nonzero} non-zero waves while tracking");
-    assert!(safe_sent >= 400, "{safe_sent} datagrams while safe");
-    assert_eq!(node.finish(), 1000, "one row per tick");
 }

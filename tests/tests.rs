@@ -14,5 +14,4 @@ mod proxy_attacks;
 mod recording;
 mod snapshot;
 mod sweep;
-mod tick_allocations;
 mod two_hosts;

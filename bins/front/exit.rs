@@ -7,7 +7,7 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{FromArgMatches, Parser};
 
 /// A run or I/O failure.
 pub const EXIT_FAILURE: u8 = 1;
@@ -43,7 +43,18 @@ impl<E: Into<anyhow::Error>> From<E> for Failure {
 /// Parse `A` (clap prints usage errors and exits 2 itself), run, print a failure as
 /// `NAME: error: ...` on stderr and exit with its code.
 pub fn main<A: Parser>(name: &str, run: impl FnOnce(A) -> Result<(), Failure>) -> ExitCode {
-    match run(A::parse()) {
+    main_with(name, A::command(), run)
+}
+
+/// [`main`] with the command line of `A` as `command` has it (values known only at run time,
+/// such as the registered controllers' names, added to it).
+pub fn main_with<A: FromArgMatches>(
+    name: &str,
+    command: clap::Command,
+    run: impl FnOnce(A) -> Result<(), Failure>,
+) -> ExitCode {
+    let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
+    match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
             eprintln!("{name}: error: {:#}", f.error);

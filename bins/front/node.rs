@@ -4,17 +4,21 @@
 use teleop_node::cli::NodeArgs;
 use teleop_node::node::NodeError;
 use teleop_node::SideName;
+use teleop_scenario::Registry;
 
 use crate::exit::Failure;
 
-pub fn run(role: SideName, args: NodeArgs) -> Result<(), Failure> {
+/// Run one side with `args`, its controllers those of `registry`.
+pub fn run(role: SideName, args: NodeArgs, registry: &Registry) -> Result<(), Failure> {
     args.runtime.init_logging();
     let name = role.as_str();
-    let opts = args.into_options(role).map_err(Failure::usage)?;
+    let opts = args.into_options(role, registry).map_err(Failure::usage)?;
     let stop = teleop_rt::stop_on_signals().map_err(|e| anyhow::anyhow!("cannot install a signal handler: {e}"))?;
     let out = opts.out_dir.clone();
     let summary = teleop_node::run(opts, stop).map_err(|e| match e {
-        NodeError::Bind { .. } | NodeError::Rt(_) | NodeError::OutDir { .. } => Failure::usage(e),
+        NodeError::Bind { .. } | NodeError::Rt(_) | NodeError::OutDir { .. } | NodeError::Scenario(_) => {
+            Failure::usage(e)
+        }
         e => Failure::from(e),
     })?;
     let t = &summary.tick;

@@ -1,5 +1,7 @@
-//! `slave`: the slave side as a real-time process. See `slave --help` and the README.
+//! `slave`: the slave side as a real-time process, with the toolkit's controllers. See `slave
+//! --help` and the README.
 
 fn main() -> std::process::ExitCode {
-    teleop_front::main("slave", |args| teleop_front::node::run(teleop_node::SideName::Slave, args))
+    let registry = teleop_scenario::Registry::builtin();
+    teleop_front::main("slave", |args| teleop_front::node::run(teleop_node::SideName::Slave, args, &registry))
 }

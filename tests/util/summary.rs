@@ -116,20 +116,11 @@ pub struct Transition {
     pub t_s: f64,
 }
 
-/// What a node summary was read from.
-#[derive(Debug, Clone)]
-enum Node {
-    /// A run's `summary.json`.
-    Run(Box<teleop_node::NodeSummary>),
-    /// The tick's own part, built in-process (`NodeTick::summary`).
-    Tick(Box<TickSummary>),
-}
-
-/// The `summary.json` of `master` or `slave` (or the tick's part of it, built in-process).
+/// The `summary.json` of `master` or `slave`.
 #[derive(Debug, Clone)]
 pub struct NodeSummary {
     path: PathBuf,
-    node: Node,
+    node: Box<teleop_node::NodeSummary>,
 }
 
 impl NodeSummary {
@@ -137,36 +128,17 @@ impl NodeSummary {
     pub fn of_run(dir: &Path) -> NodeSummary {
         let path = dir.join("summary.json");
         let summary = teleop_node::NodeSummary::read(&path).unwrap_or_else(|e| panic!("{e}"));
-        NodeSummary { path, node: Node::Run(Box::new(summary)) }
-    }
-
-    /// From the value a node builds in-process (`NodeTick::summary`).
-    pub fn from_value(v: Value) -> NodeSummary {
-        let path = PathBuf::from("<in-process node summary>");
-        let tick = serde_json::from_value(v).unwrap_or_else(|e| panic!("{}: not a tick summary: {e}", path.display()));
-        NodeSummary { path, node: Node::Tick(Box::new(tick)) }
+        NodeSummary { path, node: Box::new(summary) }
     }
 
     fn tick(&self) -> &TickSummary {
-        match &self.node {
-            Node::Run(s) => &s.tick,
-            Node::Tick(t) => t,
-        }
+        &self.node.tick
     }
 
-    /// The whole summary (a run's; the in-process one has only the tick's part).
-    #[track_caller]
-    fn run(&self, what: &str) -> &teleop_node::NodeSummary {
-        match &self.node {
-            Node::Run(s) => s,
-            Node::Tick(_) => panic!("{} has no `{what}` (only the tick's part)", self.path.display()),
-        }
-    }
 
     /// The rate the node ran at (the scenario's, or `--rate-hz`).
-    #[track_caller]
     pub fn rate_hz(&self) -> f64 {
-        self.run("rate_hz").rate_hz
+        self.node.rate_hz
     }
 
     /// Executed ticks (one row each).
@@ -229,12 +201,12 @@ impl NodeSummary {
 
     #[track_caller]
     pub fn stopped_by_signal(&self) -> bool {
-        self.run("stopped_by_signal").stopped_by_signal
+        self.node.stopped_by_signal
     }
 
     #[track_caller]
     pub fn sched_fifo(&self) -> bool {
-        self.run("rt.sched_fifo").rt.sched_fifo
+        self.node.rt.sched_fifo
     }
 
     /// The lateness statistics (for reports).
@@ -277,10 +249,7 @@ fn link_state(name: &str) -> LinkState {
 
 impl std::fmt::Display for NodeSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match &self.node {
-            Node::Run(s) => show(f, &self.path, serde_json::to_string_pretty(s)),
-            Node::Tick(t) => show(f, &self.path, serde_json::to_string_pretty(t)),
-        }
+        show(f, &self.path, serde_json::to_string_pretty(&self.node))
     }
 }
 

@@ -1,24 +1,28 @@
-//! An example controller defined outside `teleop-core`, as docs/ADD-A-CONTROLLER.md describes:
-//! a plain PD coupling on the delayed remote state with gravity compensation and *no* delay
-//! compensation,
+//! An example controller defined outside the toolkit's crates, registered as
+//! docs/ADD-A-CONTROLLER.md describes: a plain PD coupling on the delayed remote state with
+//! gravity compensation and *no* delay compensation,
 //!
 //! ```text
 //! tau_des = ghat(q) - K (q - q_l(t - T)) - D (qdot - qdot_l(t - T))
 //! tau     = clip(P(tau_des / tau_M))        (the actuator stage of the other controllers)
 //! ```
 //!
-//! with the paper's physical gains (`K = tau_M K2 = 2` Nm/rad, `D = tau_M K1 = 0.08` Nm s/rad).
-//! Without a delay it tracks; at the paper's delays the delayed velocity coupling feeds energy
-//! in and it does not (a negative control: the test in `tests/negative_control.rs` measures it).
+//! By default with the paper's physical gains (`K = tau_M K2 = 2` Nm/rad, `D = tau_M K1 = 0.08`
+//! Nm s/rad). It has no stability argument, so its gain check proves nothing (`teleop sim` needs
+//! `--allow-unproven-gains`). It records one column of its own, the coupling spring's energy
+//! `1/2 K |e|^2`. A negative control: stiffened for the zero-delay case it oscillates in
+//! saturation at the paper's delays (`tests/negative_control.rs` measures it).
 //!
-//! Everything a controller outside the core needs: implement [`Controller`], box it with
-//! [`AnyController::custom`], and run the sides with [`run`] (or `teleop_sim::Pair::with_sides`).
+//! This file is everything the controller takes: the law ([`PlainPd`]), its registry entry
+//! ([`PlainPdDef`]: name, scenario table, build, check, column). The executable `teleop-example`
+//! (`src/main.rs`) is the whole `teleop` command line with it added to the registry.
 
+use serde::Deserialize;
 use teleop_core::controller::{AnyController, Command, Controller, Diagnostics, Observation};
-use teleop_core::pd::actuate;
-use teleop_core::{Accumulator, Robot, SideName, Vector};
-use teleop_scenario::{Scenario, Sides, WithRobot};
-use teleop_sim::Pair;
+use teleop_core::gains::GainReport;
+use teleop_core::saturation::actuate;
+use teleop_core::{Robot, Vector};
+use teleop_scenario::{CheckContext, ConfigError, ControllerColumn, ControllerDef, Registry, RobotKind, SideContext, Table};
 
 /// Plain PD on the delayed remote state, with the nominal gravity.
 #[derive(Debug, Clone)]
@@ -30,12 +34,13 @@ pub struct PlainPd<const N: usize, R> {
     pub tau_max: f64,
     /// Gives `ghat(q)` (blind to any payload).
     pub nominal: R,
+    /// `1/2 K |e|^2` at the last update (J), for the recorded column.
+    spring: f64,
 }
 
 impl<const N: usize, R: Robot<N>> PlainPd<N, R> {
-    /// The paper's physical gains: `K = tau_M K2`, `D = tau_M K1` (K2 = 10, K1 = 0.4).
-    pub fn paper_like(tau_max: f64, nominal: R) -> Self {
-        PlainPd { k: 10.0 * tau_max, d: 0.4 * tau_max, tau_max, nominal }
+    pub fn new(k: f64, d: f64, tau_max: f64, nominal: R) -> Self {
+        PlainPd { k, d, tau_max, nominal, spring: 0.0 }
     }
 }
 
@@ -45,97 +50,70 @@ impl<const N: usize, R: Robot<N>> Controller<N> for PlainPd<N, R> {
         actuate(&tau_des, self.tau_max)
     }
 
-    fn update(&mut self, _obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {}
+    fn update(&mut self, obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {
+        self.spring = 0.5 * self.k * obs.error().norm_squared();
+    }
 
-    fn reset(&mut self) {}
+    fn reset(&mut self) {
+        self.spring = 0.0;
+    }
 
     fn diagnostics(&self) -> Diagnostics {
-        Diagnostics::default()
+        let mut d = Diagnostics::default();
+        d.columns[0] = self.spring;
+        d
     }
 }
 
-/// What a run of [`run`] measured.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outcome {
-    /// Ticks run (fewer than the scenario's when a plant failed).
-    pub ticks: u64,
-    /// RMS of `q_m - q_s` per joint over the first and the second half of the run (rad).
-    pub rms_first_half: Vec<f64>,
-    pub rms_second_half: Vec<f64>,
-    /// Largest `|q_m - q_s|` over the run (rad).
-    pub max_sync_error: f64,
-    /// Share of ticks with some `|tau| > 0.95 tau_M`, either side.
-    pub saturated_fraction: f64,
-    /// Share of ticks with some joint of either side at or beyond a joint limit.
-    pub at_stops_fraction: f64,
-    /// The plant failure that ended the run early, if any.
-    pub failure: Option<String>,
+/// `[plain-pd]` as written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlainPd {
+    /// `K` (Nm/rad), every joint.
+    pub k_nm_per_rad: f64,
+    /// `D` (Nm s/rad), every joint.
+    pub d_nms_per_rad: f64,
 }
 
-/// Run `scenario` (its robot, plants, delays, duration) with a [`PlainPd`] of gains `(k, d)` on
-/// both sides, through `teleop_sim::Pair`: the registration of an outside controller is
-/// [`AnyController::custom`] and one [`teleop_core::Side`] per side.
-pub fn run(scenario: &Scenario, k: f64, d: f64) -> Outcome {
-    scenario.dispatch(Run { k, d })
+/// The gains of [`PlainPd`], checked: `(K, D)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlainPdGains {
+    pub k: f64,
+    pub d: f64,
 }
 
-struct Run {
-    k: f64,
-    d: f64,
-}
+/// The registry entry of [`PlainPd`].
+#[derive(Debug)]
+pub struct PlainPdDef;
 
-impl WithRobot for Run {
-    type Output = Outcome;
+impl ControllerDef for PlainPdDef {
+    type Gains = PlainPdGains;
+    const NAME: &'static str = "plain-pd";
+    const LABEL: &'static str = "plain PD";
+    const ABOUT: &'static str = "Plain PD on the delayed remote state, no delay compensation (an example): `[plain-pd]`";
+    const COLUMNS: &'static [ControllerColumn] =
+        &[ControllerColumn { name: "spring", unit: "J", about: "coupling spring energy 1/2 K |e|^2" }];
+    /// The paper's physical gains, `K = tau_M K2`, `D = tau_M K1` at `tau_M = 0.2` Nm.
+    const DEFAULT_TABLE: Option<&'static str> = Some("k_nm_per_rad = 2.0\nd_nms_per_rad = 0.08\n");
 
-    fn with<const N: usize, R>(self, s: &Scenario, sides: &Sides<N, R>) -> Outcome
-    where
-        R: Robot<N> + Clone + Send + std::fmt::Debug + 'static,
-    {
-        let side = |name: SideName| {
-            // The scenario's side, then its controller replaced by the outside one.
-            let mut side = s.side_for(sides, name, s.controller);
-            side.controller = AnyController::custom(PlainPd::<N, R> {
-                k: self.k,
-                d: self.d,
-                tau_max: s.tau_max_nm,
-                nominal: sides.robot.clone(),
-            });
-            side
-        };
-        let (master, slave) = (side(SideName::Master), side(SideName::Slave));
-        let (m0, s0) = (master.sample(), slave.sample());
-        let mut pair = Pair::with_sides(s, master, slave, m0, s0);
-        let limits = sides.robot.joint_limits();
-        let (mut first, mut second) = (Accumulator::new(N), Accumulator::new(N));
-        let (mut max_sync, mut saturated, mut at_stops, mut ticks) = (0.0f64, 0u64, 0u64, 0u64);
-        let mut failure = None;
-        let half = s.ticks() / 2;
-        for k in 0..s.ticks() {
-            let (m, sl) = match pair.step() {
-                Ok(r) => r,
-                Err(e) => {
-                    failure = Some(e.to_string());
-                    break;
-                }
-            };
-            let e = m.state.q - sl.state.q;
-            if k < half { &mut first } else { &mut second }.add(e.iter().copied());
-            max_sync = max_sync.max(e.amax());
-            let tau = m.command.tau.iter().chain(sl.command.tau.iter());
-            saturated += u64::from(tau.clone().any(|t| t.abs() > 0.95 * s.tau_max_nm));
-            let stops = |q: &Vector<N>| q.iter().zip(&limits).any(|(q, [lo, hi])| q <= lo || q >= hi);
-            at_stops += u64::from(stops(&m.state.q) || stops(&sl.state.q));
-            ticks += 1;
-        }
-        let share = |n: u64| if ticks == 0 { 0.0 } else { n as f64 / ticks as f64 };
-        Outcome {
-            ticks,
-            rms_first_half: first.rms(),
-            rms_second_half: second.rms(),
-            max_sync_error: max_sync,
-            saturated_fraction: share(saturated),
-            at_stops_fraction: share(at_stops),
-            failure,
+    fn parse(table: &Table<'_>) -> Result<PlainPdGains, ConfigError> {
+        let raw: RawPlainPd = table.deserialize()?;
+        let v = table.check();
+        Ok(PlainPdGains { k: v.positive("k_nm_per_rad", raw.k_nm_per_rad)?, d: v.non_negative("d_nms_per_rad", raw.d_nms_per_rad)? })
+    }
+
+    fn build<const N: usize, R: RobotKind<N>>(g: &PlainPdGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
+        AnyController::custom(PlainPd::<N, R>::new(g.k, g.d, ctx.tau_max(), ctx.robot().clone()))
+    }
+
+    fn check<const N: usize, R: RobotKind<N>>(_: &PlainPdGains, _: &CheckContext<'_, N, R>) -> GainReport {
+        GainReport::Unchecked {
+            reason: "plain PD has no delay-dependent gain condition: nothing is proven (a negative control)".into(),
         }
     }
+}
+
+/// The toolkit's controllers and this one: the registry of `teleop-example`.
+pub fn registry() -> Registry {
+    Registry::builtin().with::<PlainPdDef>()
 }

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use clap::Parser;
 use teleop_core::SideName;
 use teleop_rt::{RuntimeArgs, RuntimeArgsError, RuntimeDefaults};
-use teleop_scenario::{ConfigError, ControllerKind, Scenario};
+use teleop_scenario::{ConfigError, Registry, Scenario};
 use teleop_wire::{load_key, KeyError};
 
 use crate::node::NodeOptions;
@@ -40,8 +40,8 @@ pub struct NodeArgs {
     #[arg(long)]
     pub rate_hz: Option<f64>,
     /// Controller (default: the scenario's).
-    #[arg(long, value_enum)]
-    pub controller: Option<ControllerKind>,
+    #[arg(long)]
+    pub controller: Option<String>,
     #[command(flatten)]
     pub runtime: RuntimeArgs,
     /// Pre-shared key (32 bytes, raw or as 64 hex digits) for authenticated datagrams. The file
@@ -68,17 +68,17 @@ pub enum NodeArgsError {
 }
 
 impl NodeArgs {
-    /// Load and check everything; errors are for exit code 2.
-    pub fn into_options(self, role: SideName) -> Result<NodeOptions, NodeArgsError> {
-        let mut scenario = Scenario::load(&self.scenario)?;
+    /// Load and check everything, with the controllers of `registry`; errors are for exit code 2.
+    pub fn into_options(self, role: SideName, registry: &Registry) -> Result<NodeOptions, NodeArgsError> {
+        let mut scenario = Scenario::load_with(&self.scenario, registry)?;
         if let Some(d) = self.duration {
             scenario.set_duration(d)?;
         }
         if let Some(r) = self.rate_hz {
             scenario.set_rate_hz(r)?;
         }
-        let controller = self.controller.unwrap_or(scenario.controller);
-        scenario.require_controller(controller)?;
+        let controller = self.controller.unwrap_or_else(|| scenario.controller.clone());
+        scenario.require_controller(&controller)?;
         let runtime = self.runtime.resolve(RUNTIME_DEFAULTS)?;
         if self.peer.port() == 0 {
             return Err(NodeArgsError::PeerPortZero(self.peer));

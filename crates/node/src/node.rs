@@ -1,6 +1,8 @@
-//! The node runtime that `master` and `slave` both run: the scenario's side (plant and
-//! controller, the same [`Side::tick`] as `teleop sim`), its [`Link`], the fixed-rate loop on a
-//! dedicated thread, the sample writer and the log thread, and `summary.json` on exit.
+//! The node runtime that `master` and `slave` both run: the thin shell around a
+//! [`NodeCore`] (the scenario's side, its link endpoint, the watchdog: all of a tick's logic, the
+//! same [`teleop_core::Side::step`] as `teleop sim`). The shell owns the socket ([`Link`]), the
+//! fixed-rate loop on a dedicated thread, the sample writer and the log thread, and writes
+//! `summary.json` on exit.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -9,47 +11,27 @@ use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
-use teleop_core::controller::{damping_only, Controller};
-use teleop_core::{Accumulator, JointSample, Robot, Side, SideName, TorqueStats, Vector};
-use teleop_record::{Row, RowSender};
+use teleop_core::SideName;
+use teleop_record::RowSender;
 use teleop_rt::settings;
-use teleop_rt::{Clock, FixedRate, Histogram, MonotonicClock, RtStatus, Runtime, TickSlot};
-use teleop_scenario::{ControllerKind, Runner, Scenario, Sides, WithRobot};
-use teleop_wire::{Key, Kind};
+use teleop_rt::{Clock, FixedRate, MonotonicClock, RtStatus, Runtime, TickSlot};
+use teleop_scenario::{RobotKind, Scenario, Sides, WithRobot};
+use teleop_wire::{Key, MAX_DATAGRAM};
 
-use crate::endpoint::{LinkConfig, Reject};
 use crate::link::Link;
-use crate::plausible::{Bounds, StateField};
-use crate::summary::{
-    NodeSummary, OwnStateImplausible, TickSummary, TrackingError, WaveChannel, NODE_SUMMARY_SCHEMA_VERSION,
-};
-use crate::watchdog::{Action, LinkState, Thresholds, Transition, Watchdog};
+use crate::summary::{NodeSummary, NODE_SUMMARY_SCHEMA_VERSION};
+use crate::tick::{CoreConfig, NodeCore};
+use crate::watchdog::LinkState;
 
-/// The datagram kind this side sends: its state, or with a wave controller its wave
-/// (PROTOCOL.md, "Wave kinds").
-fn wire_kind(role: SideName, wave: bool) -> Kind {
-    match (role, wave) {
-        (SideName::Master, false) => Kind::MasterState,
-        (SideName::Slave, false) => Kind::SlaveState,
-        (SideName::Master, true) => Kind::MasterWave,
-        (SideName::Slave, true) => Kind::SlaveWave,
-    }
-}
-
-/// Column prefixes: own side, remote side.
-fn prefixes(role: SideName) -> (&'static str, &'static str) {
-    match role {
-        SideName::Master => ("m", "s"),
-        SideName::Slave => ("s", "m"),
-    }
-}
+pub use crate::tick::Event;
 
 /// Everything a node run needs, checked by the front end.
 #[derive(Debug, Clone)]
 pub struct NodeOptions {
     pub role: SideName,
     pub scenario: Scenario,
-    pub controller: ControllerKind,
+    /// The controller's name (one the scenario has).
+    pub controller: String,
     pub bind: SocketAddr,
     pub peer: SocketAddr,
     /// Accept datagrams only from this address (default: any).
@@ -74,330 +56,57 @@ pub enum NodeError {
     Rt(#[from] settings::RtError),
     #[error("I/O: {0}")]
     Io(#[from] std::io::Error),
+    #[error("{0}")]
+    Scenario(#[from] teleop_scenario::ConfigError),
+    #[error("{0}")]
+    Layout(#[from] teleop_record::mcap::LayoutError),
     #[error("the tick thread panicked")]
     TickThread,
 }
 
-/// What the tick thread tells the log thread (Copy, through a bounded queue: the tick never
-/// formats a string).
-#[derive(Debug, Clone, Copy)]
-pub enum Event {
-    Overrun {
-        tick: u64,
-        skipped: u64,
-        lateness_us: u64,
-    },
-    Rejected {
-        reason: Reject,
-        total: u64,
-    },
-    /// A tagged datagram reached this keyless node (`unexpected_tag`, counted `total` so far).
-    UnexpectedTag {
-        total: u64,
-    },
-    /// The node's own state left the plausibility bounds: safe for the rest of the run.
-    OwnStateImplausible {
-        tick: u64,
-        joint: usize,
-        field: StateField,
-        value: f64,
-    },
-    PeerSession {
-        id: u64,
-    },
-    FirstSample {
-        tick: u64,
-    },
-    PlantFailure {
-        tick: u64,
-    },
-    Link(Transition),
-}
-
-/// One node's per-tick machinery, separated from the loop so that a test can drive it
-/// (and count its allocations).
+/// A node's core with its socket and its queues: what the loop thread runs each deadline.
 #[derive(Debug)]
 pub struct NodeTick<const N: usize, R> {
-    pub role: SideName,
-    pub side: Side<N, R>,
-    pub link: Link<N>,
+    pub core: NodeCore<N, R>,
+    link: Link,
+    tx: [u8; MAX_DATAGRAM],
     rows: RowSender,
     events: Sender<Event>,
     dropped_events: u64,
-    dt: f64,
-    half_tick: u64,
-    last_tau: Vector<N>,
-    /// One entry per executed tick (its count is the tick count).
-    pub lateness: Histogram,
-    pub overruns: u64,
-    errors: Accumulator,
-    torques: TorqueStats,
-    first_sample_logged: bool,
-    pub failed: bool,
-    pub watchdog: Watchdog,
-    safe_k1: f64,
-    tau_max: f64,
-    /// What this side's own state must lie within (the same bounds as the remote samples').
-    bounds: Bounds<N>,
-    own_implausible: Option<OwnStateImplausible>,
-    /// The controller sends waves: look up, compute, then send (CONTROLLERS.md 2.6), a zero wave
-    /// in the safe state.
-    wave: bool,
-    /// Fresh datagrams credited to the wave guard so far: a number that only grows, across peer
-    /// restarts too (whose sequences start again at 0), so each is credited once.
-    credited: u64,
 }
 
-impl<const N: usize, R: Robot<N> + Clone> NodeTick<N, R> {
-    pub fn new(
-        opts: &NodeOptions,
-        sides: &Sides<N, R>,
-        socket: UdpSocket,
-        session_id: u64,
-        rows: RowSender,
-        events: Sender<Event>,
-    ) -> std::io::Result<Self> {
-        let s = &opts.scenario;
-        let side = s.side_for_runner(sides, opts.role, opts.controller, Runner::Node);
-        let wave = side.controller.sends_wave();
-        let initial_remote = s.initial_remote_for(sides, opts.role, opts.controller);
-        let bounds = Bounds { q: s.plausible_ranges(sides), qd_max: s.plausibility.max_speed_rad_s };
-        let link = Link::new(
-            socket,
-            LinkConfig {
-                own_kind: wire_kind(opts.role, wave),
-                session_id,
-                peer: opts.peer,
-                accept_from: opts.accept_from,
-                key: opts.key.clone(),
-                period_ns: s.period_us * 1000,
-            },
-            initial_remote,
-            bounds,
-        )?;
-        Ok(NodeTick {
-            role: opts.role,
-            side,
-            link,
-            rows,
-            events,
-            dropped_events: 0,
-            dt: s.period_s(),
-            half_tick: s.ticks() / 2,
-            last_tau: Vector::<N>::zeros(),
-            lateness: Histogram::new(),
-            overruns: 0,
-            errors: Accumulator::new(N),
-            torques: TorqueStats::new(N, s.tau_max_nm),
-            first_sample_logged: false,
-            failed: false,
-            watchdog: Watchdog::new(Thresholds::from_ms(
-                s.link.hold_after_ms,
-                s.link.safe_after_ms,
-                s.link.recover_ms,
-                s.link.startup_grace_ms,
-                s.period_s(),
-            )),
-            safe_k1: if opts.role == SideName::Master { s.paper_master.k1 } else { s.paper_slave.k1 },
-            tau_max: s.tau_max_nm,
-            bounds,
-            own_implausible: None,
-            wave,
-            credited: 0,
-        })
+impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
+    /// The shell around `core`: `socket` bound, rows to `rows`, events to `events`.
+    pub fn new(core: NodeCore<N, R>, socket: UdpSocket, rows: RowSender, events: Sender<Event>) -> std::io::Result<Self> {
+        Ok(NodeTick { core, link: Link::new(socket)?, tx: [0; MAX_DATAGRAM], rows, events, dropped_events: 0 })
     }
 
-    /// The `samples.csv` header.
-    pub fn header(role: SideName) -> Vec<String> {
-        Self::header_for(role, false)
-    }
-
-    /// The `samples.csv` header; with a wave controller the remote sample's second field is the
-    /// incoming wave (`wave{other}i`, sqrt(W)), not a velocity.
-    pub fn header_for(role: SideName, wave: bool) -> Vec<String> {
-        let (me, other) = prefixes(role);
-        let mut h = vec!["t".to_string()];
-        for p in ["q", "dq", "tau", "taubar", "e"] {
-            h.extend((1..=N).map(|i| format!("{p}{me}{i}")));
-        }
-        h.extend([format!("w{me}1"), format!("w{me}2")]);
-        for p in ["q", if wave { "wave" } else { "dq" }] {
-            h.extend((1..=N).map(|i| format!("{p}{other}{i}")));
-        }
-        h.extend(["remote_timestamp_s", "lateness_us", "skipped", "fresh", "state"].map(String::from));
-        if role == SideName::Slave {
-            h.push("phi".into());
-        }
-        h
-    }
-
-    fn event(&mut self, e: Event) {
-        if self.events.try_send(e).is_err() {
-            self.dropped_events += 1;
-        }
-    }
-
-    /// One tick at `slot`: coast the plant over skipped ticks (the actuator holds its last
-    /// torque), poll the link, send this side's state, run the shared side tick, queue the row.
+    /// One deadline: the datagrams waiting, read at `now_ns`, into the core; the core's tick; its
+    /// datagram to the socket, its row to the writer, its events to the log thread (a full queue
+    /// drops and counts).
     pub fn tick(&mut self, slot: TickSlot, now_ns: u64) {
-        if self.failed {
-            return;
-        }
-        let t = slot.index as f64 * self.dt;
-        if slot.skipped > 0 {
-            self.overruns += slot.skipped;
-            self.event(Event::Overrun {
-                tick: slot.index,
-                skipped: slot.skipped,
-                lateness_us: slot.lateness_ns / 1000,
-            });
-            for j in 0..slot.skipped {
-                let tj = (slot.index - slot.skipped + j) as f64 * self.dt;
-                if self.side.coast(tj, &self.last_tau).is_err() {
-                    self.fail(slot.index);
-                    return;
-                }
-            }
-        }
-        let (controller, credited, dt) = (&mut self.side.controller, &mut self.credited, self.dt);
-        let poll = self.link.poll_with(now_ns, |_, sample| {
-            // Each accepted fresh datagram credits the energy guard once (a no-op for the state
-            // controllers); lost ones only lower the credit.
-            *credited += 1;
-            controller.credit(*credited, &sample.qd, dt);
+        let core = &mut self.core;
+        self.link.drain(|from, bytes| {
+            let _ = core.handle(now_ns, from, bytes);
         });
-        if let Some(id) = poll.new_session {
-            self.event(Event::PeerSession { id });
+        let out = self.core.tick(slot, now_ns, &mut self.tx);
+        if let Some(t) = out.transmit {
+            let delivered = self.link.send(&self.tx[..t.len], t.destination);
+            self.core.record_send(delivered);
         }
-        if let Some(reason) = poll.last_reject {
-            let total = self.link.endpoint().rejections().total();
-            self.event(Event::Rejected { reason, total });
+        if let Some(row) = out.row {
+            self.rows.send(row);
         }
-        if poll.rejected.contains(Reject::UnexpectedTag) {
-            let total = self.link.endpoint().rejections().unexpected_tag;
-            self.event(Event::UnexpectedTag { total });
-        }
-        if poll.fresh && !self.first_sample_logged {
-            self.first_sample_logged = true;
-            self.event(Event::FirstSample { tick: slot.index });
-        }
-        let own = self.side.sample();
-        if !self.wave {
-            self.link.send(&own, now_ns);
-        }
-        if self.own_implausible.is_none() {
-            if let Err(v) = self.bounds.check(own.q.as_slice(), own.qd.as_slice()) {
-                self.own_implausible = Some(OwnStateImplausible {
-                    tick: slot.index,
-                    t_s: t,
-                    joint: v.joint + 1,
-                    field: v.field,
-                    value: v.value.is_finite().then_some(v.value),
-                });
-                self.event(Event::OwnStateImplausible {
-                    tick: slot.index,
-                    joint: v.joint + 1,
-                    field: v.field,
-                    value: v.value,
-                });
-                if let Some(c) = self.watchdog.latch_safe(slot.index) {
-                    self.event(Event::Link(c));
-                }
+        for e in out.events.iter() {
+            if self.events.try_send(e).is_err() {
+                self.dropped_events += 1;
             }
         }
-        let remote = *self.link.endpoint().remote();
-        let (action, change) = self.watchdog.step(slot.index, poll.fresh);
-        if let Some(c) = change {
-            self.event(Event::Link(c));
-        }
-        // The send time of the sample in use, for a wave controller's estimated delay-rate gain
-        // (sender clock, s; the state controllers ignore it), then the recovery's reset, so that
-        // a wave controller's outgoing wave comes from the observation the tick will use.
-        let send_time = self.link.endpoint().remote_timestamp_ns().map(|ns| ns as f64 * 1e-9);
-        self.side.controller.sample_in_use(t, send_time);
-        if matches!(action, Action::ResetAndBlend(_)) {
-            self.side.controller.reset();
-        }
-        if self.wave {
-            // Look up, then send: zero while the watchdog holds the side safe.
-            let out = match action {
-                Action::Safe => Vector::<N>::zeros(),
-                _ => self.side.outgoing(t, &remote).unwrap_or(own.qd),
-            };
-            self.link.send(&JointSample { q: own.q, qd: out }, now_ns);
-        }
-        let safe = || damping_only(&own.qd, self.safe_k1, self.tau_max);
-        let result = match action {
-            Action::Control => self.side.tick(t, &remote),
-            Action::Safe => self.side.tick_with(t, &remote, safe()),
-            Action::ResetAndBlend(a) | Action::Blend(a) => {
-                let safe = safe();
-                self.side.tick_blended(t, &remote, &safe, a)
-            }
-        };
-        let record = match result {
-            Ok(r) => r,
-            Err(_) => {
-                self.fail(slot.index);
-                return;
-            }
-        };
-        self.last_tau = record.command.tau;
-        self.lateness.record(slot.lateness_ns);
-        if slot.index >= self.half_tick {
-            self.errors.add(record.error.iter().copied());
-        }
-        self.torques.add(record.command.tau.iter().copied());
-        let mut row = Row::default();
-        row.push(t);
-        row.extend(record.state.q.iter().copied());
-        row.extend(record.state.qd.iter().copied());
-        row.extend(record.command.tau.iter().copied());
-        row.extend(record.command.taubar.iter().copied());
-        row.extend(record.error.iter().copied());
-        row.extend([record.diagnostics.w1, record.diagnostics.w2]);
-        row.extend(remote.q.iter().copied());
-        row.extend(remote.qd.iter().copied());
-        row.push(self.link.endpoint().remote_timestamp_ns().map_or(f64::NAN, |ns| ns as f64 * 1e-9));
-        row.push(slot.lateness_ns as f64 / 1000.0);
-        row.push(slot.skipped as f64);
-        row.push(if poll.fresh { 1.0 } else { 0.0 });
-        row.push(self.watchdog.state() as u8 as f64);
-        if self.role == SideName::Slave {
-            row.push(record.state.phi);
-        }
-        self.rows.send(row);
-    }
-
-    fn fail(&mut self, tick: u64) {
-        self.failed = true;
-        self.event(Event::PlantFailure { tick });
     }
 
     /// The summary's tracking and timing part (allocates: call it after the run).
-    pub fn summary(&self) -> TickSummary {
-        let endpoint = self.link.endpoint();
-        TickSummary {
-            ticks: self.lateness.count(),
-            tick_lateness_us: self.lateness.summary(),
-            overruns: self.overruns,
-            packets: endpoint.packet_summary(),
-            success_rate_last_100: endpoint.success_rate_last_100(),
-            tracking_error: TrackingError::new(self.role, self.errors.rms(), self.errors.max()),
-            max_abs_torque_nm: self.torques.max_abs(),
-            saturated_fraction: self.torques.saturated_fraction(),
-            dropped_rows: self.rows.dropped(),
-            dropped_log_events: self.dropped_events,
-            plant_failed: self.failed,
-            own_state_implausible: self.own_implausible,
-            link: self.watchdog.summary(self.dt),
-            final_link_state: self.watchdog.state(),
-            wave_channel: self.side.controller.energy().map(|e| WaveChannel {
-                e_sent_j: e.sent.as_slice().to_vec(),
-                e_recv_j: e.received.as_slice().to_vec(),
-                reservoir_j: e.reservoir.as_slice().to_vec(),
-            }),
-        }
+    pub fn summary(&self) -> crate::summary::TickSummary {
+        self.core.summary(self.rows.dropped(), self.dropped_events)
     }
 }
 
@@ -427,15 +136,12 @@ struct RunWith(NodeOptions, Arc<AtomicBool>);
 impl WithRobot for RunWith {
     type Output = Result<NodeSummary, NodeError>;
 
-    fn with<const N: usize, R>(self, _: &Scenario, sides: &Sides<N, R>) -> Self::Output
-    where
-        R: Robot<N> + Clone + Send + std::fmt::Debug + 'static,
-    {
+    fn with<const N: usize, R: RobotKind<N>>(self, _: &Scenario, sides: &Sides<N, R>) -> Self::Output {
         run_with(self.0, sides, self.1)
     }
 }
 
-fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Debug>(
+fn run_with<const N: usize, R: RobotKind<N>>(
     opts: NodeOptions,
     sides: &Sides<N, R>,
     stop: Arc<AtomicBool>,
@@ -445,9 +151,19 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
     let socket = UdpSocket::bind(opts.bind).map_err(|source| NodeError::Bind { addr: opts.bind, source })?;
     let local = socket.local_addr()?;
     let session_id = random_session_id();
-    let wave = opts.controller == ControllerKind::Wave;
-    let header = NodeTick::<N, R>::header_for(opts.role, wave);
-    let recording = crate::recording::open::<N>(&opts, &opts.recording, &header, session_id)?;
+    let s = &opts.scenario;
+    let controller = s.require_controller(&opts.controller)?;
+    let config = CoreConfig {
+        role: opts.role,
+        session_id,
+        peer: opts.peer,
+        accept_from: opts.accept_from,
+        key: opts.key.clone(),
+    };
+    let core = NodeCore::<N, R>::new(s, sides, controller, config);
+    let header = core.columns().header();
+    let layout = core.columns().layout("t", crate::recording::live_every(s.rate_hz))?;
+    let recording = crate::recording::open(&opts, layout, session_id)?;
     let (rows, writer) =
         teleop_record::rows::spawn_tapped(&opts.out_dir.join("samples.csv"), header, 4096, recording.tap)?;
     let (events_tx, events_rx) = bounded::<Event>(1024);
@@ -473,7 +189,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         );
     }
 
-    let node = NodeTick::<N, R>::new(&opts, sides, socket, session_id, rows, events_tx)?;
+    let node = NodeTick::new(core, socket, rows, events_tx)?;
     let ticks = opts.scenario.ticks();
     let period_ns = opts.scenario.period_us * 1000;
     let spin_ns = opts.runtime.spin_us * 1000;
@@ -488,7 +204,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
             let origin = teleop_rt::timing::wait_until(start_at);
             let clock = MonotonicClock::starting_at(origin);
             let mut rate = FixedRate::new(period_ns, spin_ns);
-            while !stop.load(Ordering::Relaxed) && !node.failed {
+            while !stop.load(Ordering::Relaxed) && !node.core.failed() {
                 let slot = rate.wait(&clock);
                 if slot.index >= ticks {
                     break;
@@ -520,7 +236,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         schema_version: NODE_SUMMARY_SCHEMA_VERSION,
         role,
         scenario: opts.scenario.name.clone(),
-        controller: opts.controller.as_str().to_string(),
+        controller: opts.controller.clone(),
         rate_hz: opts.scenario.rate_hz,
         duration_s: opts.scenario.duration_s,
         tau_max_nm: opts.scenario.tau_max_nm,
@@ -533,7 +249,7 @@ fn run_with<const N: usize, R: Robot<N> + Clone + Send + 'static + std::fmt::Deb
         rows_written,
         cpu: meter.usage(),
         tick,
-        config: opts.scenario.raw.clone(),
+        config: opts.scenario.document.clone(),
         recording: None,
     };
     let path = opts.out_dir.join("summary.json");

@@ -21,66 +21,19 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use teleop_core::SideName;
-use teleop_live::{RecordingArgs, Session};
+use teleop_live::Session;
 use teleop_record::mcap::{entries, ChannelDef, EventRecord, EventSender, Recorder, RowLayout, RowRecording};
 
 use crate::node::{Event, NodeOptions};
-use crate::watchdog::LinkState;
 
 /// Each per-tick channel reaches the live view at about this rate.
 pub const LIVE_HZ: f64 = 100.0;
 /// At most one event of a kind (and reason) per this interval reaches the recording.
 pub const EVENT_INTERVAL: Duration = Duration::from_millis(100);
 
-fn prefixes(role: SideName) -> (&'static str, &'static str) {
-    match role {
-        SideName::Master => ("m", "s"),
-        SideName::Slave => ("s", "m"),
-    }
-}
-
 /// The live view's decimation of a per-tick channel at `rate_hz`.
 pub fn live_every(rate_hz: f64) -> u32 {
     (rate_hz / LIVE_HZ).round().max(1.0) as u32
-}
-
-/// The row channels of a node with `n` joints over its `samples.csv` `header`.
-pub fn layout(role: SideName, n: usize, header: &[String], tau_max: f64, rate_hz: f64) -> std::io::Result<RowLayout> {
-    let (me, other) = prefixes(role);
-    let r = role.as_str();
-    let every = live_every(rate_hz);
-    let cols = |p: &str, side: &str| (1..=n).map(|i| format!("{p}{side}{i}")).collect::<Vec<_>>();
-    // A wave node's remote sample carries the incoming wave where a state node's has `dq`.
-    let remote_v = if header.iter().any(|h| *h == format!("wave{other}1")) { "wave" } else { "dq" };
-    let mut l = RowLayout::new(header, "t")?
-        .channel(&format!("/{r}/joints"), "teleop.Joints", every)
-        .columns("q", cols("q", me))?
-        .columns("dq", cols("dq", me))?
-        .columns("e", cols("e", me))?
-        .channel(&format!("/{r}/remote"), "teleop.RemoteSample", every)
-        .columns("q", cols("q", other))?
-        .columns(remote_v, cols(remote_v, other))?
-        .column("timestamp_s", "remote_timestamp_s")?
-        .difference("age_s", "t", "remote_timestamp_s")?
-        .column("fresh", "fresh")?
-        .channel(&format!("/{r}/torque"), "teleop.Torque", every)
-        .columns("tau", cols("tau", me))?
-        .columns("taubar", cols("taubar", me))?
-        .constant("tau_max", tau_max)
-        .constant("tau_min", -tau_max)
-        .channel(&format!("/{r}/estimate"), "teleop.Estimate", every)
-        .column("w1", &format!("w{me}1"))?
-        .column("w2", &format!("w{me}2"))?;
-    if role == SideName::Slave {
-        l = l.column("phi", "phi")?;
-    }
-    let names: Vec<&str> = LinkState::ALL.iter().map(|s| s.as_str()).collect();
-    Ok(l.channel(&format!("/{r}/timing"), "teleop.Timing", every)
-        .column("lateness_us", "lateness_us")?
-        .column("skipped", "skipped")?
-        .channel(&format!("/{r}/link"), "teleop.LinkState", every)
-        .column("state", "state")?
-        .label("state_name", "state", &names)?)
 }
 
 /// The event channel of a node.
@@ -109,15 +62,11 @@ pub struct NodeRecording {
     pub events: Option<EventTap>,
 }
 
-/// Open what `args` ask for a node run.
-pub fn open<const N: usize>(
-    opts: &NodeOptions,
-    args: &RecordingArgs,
-    header: &[String],
-    session_id: u64,
-) -> std::io::Result<NodeRecording> {
+/// Open what the options ask for a node run (`--mcap`, `--live`), with the row channels of
+/// `layout` (from the node's columns, [`crate::columns`]).
+pub fn open(opts: &NodeOptions, layout: RowLayout, session_id: u64) -> std::io::Result<NodeRecording> {
     let s = &opts.scenario;
-    let layout = layout(opts.role, N, header, s.tau_max_nm, s.rate_hz)?;
+    let args = &opts.recording;
     let mut channels = layout.defs();
     let event_ch = channels.len();
     channels.push(event_channel(opts.role));
@@ -131,7 +80,7 @@ pub fn open<const N: usize>(
         entries([
             ("role", opts.role.as_str().to_string()),
             ("scenario", s.name.clone()),
-            ("controller", opts.controller.as_str().to_string()),
+            ("controller", opts.controller.clone()),
             ("rate_hz", s.rate_hz.to_string()),
             ("duration_s", s.duration_s.to_string()),
             ("tau_max_nm", s.tau_max_nm.to_string()),
@@ -247,23 +196,27 @@ impl EventTap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::node::NodeTick;
-    use teleop_core::Phantom;
+    use teleop_core::ExchangeKind;
 
-    /// Every node's `samples.csv` header has a layout: both roles, state and wave controllers;
-    /// the remote channel names what the row holds (`dq`, or the incoming `wave`).
+    /// Every node's columns have a layout: both roles, state and wave exchanges; the remote
+    /// channel names what the row holds (`dq`, or the incoming `wave`).
     #[test]
     fn every_node_header_has_a_layout() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/comparison.toml");
+        let s = teleop_scenario::Scenario::load(&path).expect("the shipped scenario loads");
         for role in [SideName::Master, SideName::Slave] {
-            for wave in [false, true] {
-                let header = NodeTick::<3, Phantom>::header_for(role, wave);
-                let l = layout(role, 3, &header, 0.2, 500.0).unwrap_or_else(|e| panic!("{role:?} wave {wave}: {e}"));
+            for (name, exchange) in [("paper", ExchangeKind::State), ("wave", ExchangeKind::Wave)] {
+                let controller = s.require_controller(name).expect("has it");
+                let cols = crate::columns::columns::<3>(role, exchange, controller, 0.2);
+                let l = cols.layout("t", live_every(500.0)).unwrap_or_else(|e| panic!("{role:?} {name}: {e}"));
                 let defs = l.defs();
                 let remote = defs.iter().find(|d| d.topic.ends_with("/remote")).expect("a remote channel");
                 let props = &remote.schema["properties"];
-                let (has, lacks) = if wave { ("wave", "dq") } else { ("dq", "wave") };
-                assert!(props.get(has).is_some(), "{role:?} wave {wave}: no {has} in {props}");
-                assert!(props.get(lacks).is_none(), "{role:?} wave {wave}: {lacks} in {props}");
+                let (has, lacks) = if exchange == ExchangeKind::Wave { ("wave", "dq") } else { ("dq", "wave") };
+                assert!(props.get(has).is_some(), "{role:?} {name}: no {has} in {props}");
+                assert!(props.get(lacks).is_none(), "{role:?} {name}: {lacks} in {props}");
+                let topics: Vec<&str> = defs.iter().map(|d| d.topic.rsplit('/').next().unwrap_or("")).collect();
+                assert_eq!(topics, ["joints", "remote", "torque", "estimate", "timing", "link"]);
             }
         }
     }

@@ -4,19 +4,19 @@
 //! tracking errors carry the side in their key names ([`TrackingError`]).
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use teleop_core::SideName;
 use teleop_rt::{CpuUsage, LatencySummary, RtStatus};
-use teleop_scenario::RawScenario;
 
 use crate::endpoint::Rejections;
 use crate::plausible::StateField;
 use crate::watchdog::LinkState;
 
-/// The version of [`NodeSummary`]'s layout.
-pub const NODE_SUMMARY_SCHEMA_VERSION: u32 = 1;
+/// The version of [`NodeSummary`]'s layout. 2: `config` is the scenario document (every
+/// controller table included).
+pub const NODE_SUMMARY_SCHEMA_VERSION: u32 = 2;
 
 /// What `summary.json` holds for a `master` or `slave` run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,47 +46,32 @@ pub struct NodeSummary {
     /// Timing, packets, tracking and link state, at the top level.
     #[serde(flatten)]
     pub tick: TickSummary,
-    /// The scenario as parsed (flags applied).
-    pub config: RawScenario,
+    /// The scenario as run (flags and defaults applied, every controller table).
+    pub config: toml::Table,
     /// The MCAP recording's and the live view's counts (`--mcap`, `--live`; absent without).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recording: Option<teleop_record::mcap::RecordingSummary>,
 }
 
-/// A `summary.json` could not be read as a [`NodeSummary`].
-#[derive(Debug, thiserror::Error)]
-pub enum SummaryError {
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("{path}: not a node summary: {source}")]
-    Parse { path: PathBuf, source: serde_json::Error },
-    #[error("{path}: summary schema version {found}, this build reads {NODE_SUMMARY_SCHEMA_VERSION}")]
-    Version { path: PathBuf, found: u32 },
+impl teleop_record::Versioned for NodeSummary {
+    const WHAT: &'static str = "node summary";
+    const SCHEMA_VERSION: u32 = NODE_SUMMARY_SCHEMA_VERSION;
 }
 
 impl NodeSummary {
     /// Write `summary.json`.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        teleop_record::write_json(path, self)
+        teleop_record::summary::write(path, self)
     }
 
-    /// Read a `summary.json` written by a node run, with exactly the values written.
-    pub fn read(path: &Path) -> Result<NodeSummary, SummaryError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SummaryError::Read { path: path.into(), source })?;
-        let summary = Self::from_json(&text).map_err(|source| SummaryError::Parse { path: path.into(), source })?;
-        if summary.schema_version != NODE_SUMMARY_SCHEMA_VERSION {
-            return Err(SummaryError::Version { path: path.into(), found: summary.schema_version });
-        }
-        Ok(summary)
-    }
-
-    /// Parse the JSON text of a summary.
-    pub fn from_json(text: &str) -> Result<NodeSummary, serde_json::Error> {
-        serde_json::from_str(text)
+    /// Read a `summary.json` written by a node run, with exactly the values written; another
+    /// `schema_version` is refused.
+    pub fn read(path: &Path) -> Result<NodeSummary, teleop_record::SummaryError> {
+        teleop_record::summary::read(path)
     }
 }
 
-/// What the tick itself measured ([`crate::NodeTick::summary`]).
+/// What the tick itself measured ([`crate::NodeCore::summary`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TickSummary {
     /// Executed ticks (deadlines skipped are not ticks).
@@ -304,9 +289,9 @@ mod tests {
     use super::*;
     use crate::endpoint::Reject;
 
-    fn config() -> RawScenario {
+    fn config() -> toml::Table {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/comparison.toml");
-        teleop_scenario::Scenario::load(&path).expect("the shipped scenario loads").raw
+        teleop_scenario::Scenario::load(&path).expect("the shipped scenario loads").document
     }
 
     fn summary(role: SideName) -> NodeSummary {
@@ -390,7 +375,7 @@ mod tests {
             let s = summary(role);
             let text = serde_json::to_string_pretty(&s).expect("serializes");
             let v: serde_json::Value = serde_json::from_str(&text).expect("is JSON");
-            assert_eq!(v["schema_version"], 1);
+            assert_eq!(v["schema_version"], NODE_SUMMARY_SCHEMA_VERSION);
             assert_eq!(v["role"], role.as_str());
             assert_eq!(v["session_id"], "00c0ffee00000042");
             assert_eq!(v["bind"], "127.0.0.1:47100");
@@ -420,14 +405,16 @@ mod tests {
             assert_eq!(v["link"]["first_transitions"][0]["t_s"], 0.25);
             assert_eq!(v["final_link_state"], "tracking");
             assert_eq!(v["rt"]["priority"], 80);
-            assert_eq!(v["config"]["name"], s.config.name.as_str());
+            assert_eq!(v["config"]["name"], s.config["name"].as_str().expect("a name"));
+            assert!(v["config"]["paper"]["master"]["k1"].is_number(), "controller tables are echoed");
             let (mine, other) = (role.as_str(), role.other().as_str());
             assert_eq!(v[format!("rms_error_{mine}_rad")][2], 0.03);
             assert_eq!(v[format!("max_error_{mine}_rad")][0], 0.1);
             assert!(v.get(format!("rms_error_{other}_rad")).is_none());
             assert!(v.get(format!("max_error_{other}_rad")).is_none());
 
-            let back = NodeSummary::from_json(&text).expect("deserializes");
+            let back: NodeSummary =
+                teleop_record::summary::from_json(Path::new("summary.json"), &text).expect("deserializes");
             assert_eq!(back, s);
             assert_eq!(back.tick.tracking_error.side(), role);
             assert_eq!(back.tick.tracking_error.rms_rad(), &[0.01, 0.02, 0.03]);
@@ -444,11 +431,12 @@ mod tests {
         s.write(&path).expect("writes");
         assert_eq!(NodeSummary::read(&path).expect("reads"), s);
         let mut newer = s.clone();
-        newer.schema_version = 2;
+        newer.schema_version = NODE_SUMMARY_SCHEMA_VERSION + 1;
         newer.write(&path).expect("writes");
-        assert!(matches!(NodeSummary::read(&path), Err(SummaryError::Version { found: 2, .. })));
-        std::fs::write(&path, "{}").expect("writes");
-        assert!(matches!(NodeSummary::read(&path), Err(SummaryError::Parse { .. })));
+        let found = u64::from(NODE_SUMMARY_SCHEMA_VERSION + 1);
+        assert!(matches!(NodeSummary::read(&path), Err(teleop_record::SummaryError::Version { found: f, .. }) if f == found));
+        std::fs::write(&path, r#"{"schema_version": 2}"#).expect("writes");
+        assert!(matches!(NodeSummary::read(&path), Err(teleop_record::SummaryError::Parse { .. })));
         std::fs::remove_dir_all(&dir).expect("clean up");
     }
 

@@ -4,7 +4,7 @@
 //! `master_to_slave.applied_minus_profile_us.p99`.
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use teleop_rt::{CpuUsage, LatencySummary, RtStatus};
@@ -59,56 +59,22 @@ pub struct ProxySummary {
     pub recording: Option<teleop_record::mcap::RecordingSummary>,
 }
 
-/// A `summary.json` could not be read as a [`ProxySummary`].
-#[derive(Debug, thiserror::Error)]
-pub enum SummaryError {
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("{path}: not a proxy summary: {source}")]
-    Parse { path: PathBuf, source: serde_json::Error },
-    #[error("{path}: not a proxy summary: no schema_version")]
-    NoVersion { path: PathBuf },
-    #[error("{path}: summary schema version {found}, this build reads {SCHEMA_VERSION}")]
-    Version { path: PathBuf, found: u64 },
+impl teleop_record::Versioned for ProxySummary {
+    const WHAT: &'static str = "proxy summary";
+    const SCHEMA_VERSION: u32 = SCHEMA_VERSION;
 }
 
 impl ProxySummary {
     /// Write `summary.json`.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        teleop_record::write_json(path, self)
+        teleop_record::summary::write(path, self)
     }
 
     /// Read a `summary.json` written by a proxy run, with exactly the values written. The
     /// `schema_version` is checked before the rest, so that another layout is reported as such
     /// rather than as a missing key.
-    pub fn read(path: &Path) -> Result<ProxySummary, SummaryError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SummaryError::Read { path: path.into(), source })?;
-        Self::from_json(&text).map_err(|e| e.at(path))
-    }
-
-    /// Parse the JSON text of a summary (errors name no file: [`SummaryError::at`] adds it).
-    pub fn from_json(text: &str) -> Result<ProxySummary, SummaryError> {
-        let parse = |source| SummaryError::Parse { path: PathBuf::new(), source };
-        let v: serde_json::Value = serde_json::from_str(text).map_err(parse)?;
-        match v.get("schema_version").and_then(serde_json::Value::as_u64) {
-            Some(found) if found == u64::from(SCHEMA_VERSION) => {}
-            Some(found) => return Err(SummaryError::Version { path: PathBuf::new(), found }),
-            None => return Err(SummaryError::NoVersion { path: PathBuf::new() }),
-        }
-        serde_json::from_value(v).map_err(parse)
-    }
-}
-
-impl SummaryError {
-    /// The same error, naming `file`.
-    fn at(self, file: &Path) -> SummaryError {
-        let path = file.to_path_buf();
-        match self {
-            SummaryError::Read { source, .. } => SummaryError::Read { path, source },
-            SummaryError::Parse { source, .. } => SummaryError::Parse { path, source },
-            SummaryError::NoVersion { .. } => SummaryError::NoVersion { path },
-            SummaryError::Version { found, .. } => SummaryError::Version { path, found },
-        }
+    pub fn read(path: &Path) -> Result<ProxySummary, teleop_record::SummaryError> {
+        teleop_record::summary::read(path)
     }
 }
 
@@ -175,6 +141,7 @@ pub struct ImpairmentSettings {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use teleop_record::SummaryError;
 
     fn latency(base: f64) -> LatencySummary {
         LatencySummary { p50: base, p99: base * 2.0, p999: base * 4.0, max: base * 8.0, count: 1000 }

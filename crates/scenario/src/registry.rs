@@ -74,10 +74,10 @@ pub trait ControllerDef: Send + Sync + 'static {
     fn parse(table: &Table<'_>) -> Result<Self::Gains, ConfigError>;
 
     /// One side's controller, ready to tick.
-    fn build<const N: usize, R: Robot<N> + Clone>(gains: &Self::Gains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R>;
+    fn build<const N: usize, R: RobotKind<N>>(gains: &Self::Gains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R>;
 
     /// The gain conditions of the scenario for this controller.
-    fn check<const N: usize, R: Robot<N>>(gains: &Self::Gains, ctx: &CheckContext<'_, N, R>) -> GainReport;
+    fn check<const N: usize, R: RobotKind<N>>(gains: &Self::Gains, ctx: &CheckContext<'_, N, R>) -> GainReport;
 }
 
 /// What [`ControllerDef::build`] is given: the scenario, its sides, which side, and where it runs.

@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use teleop_scenario::{
-    ConfigError, ControllerKind, PlausibilitySpec, RobotModel, Scenario, Setup, SideSpec, Sides, WithRobot,
+    ConfigError, PaperSides, PlausibilitySpec, RobotModel, Runner, Scenario, Setup, SideSpec, Sides, WithRobot,
 };
 
 fn configs_dir() -> PathBuf {
@@ -127,7 +127,7 @@ fn paper_scenarios_follow_model_section_7() {
         assert_eq!(s.ticks(), 10_000, "{name}");
         assert_eq!(s.substeps, 4, "{name}");
         assert_eq!(s.tau_max_nm, 0.2, "{name}");
-        assert_eq!(s.controller, ControllerKind::Paper, "{name}");
+        assert_eq!(s.controller, "paper", "{name}");
         assert_eq!(s.robot, RobotModel::Phantom, "{name}");
         let sides = phantom_sides(&s);
         assert_eq!(sides.master.initial.q.as_slice(), [0.0, 0.0, 0.0], "{name}");
@@ -276,7 +276,9 @@ fn psi11_times_dt_just_below_one_loads() {
     let ok = replace_all(&text, "psi11 = 33.0", "psi11 = 499.0");
     let w = write_scenario(&ok);
     let s = Scenario::load(&w.path).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(s.paper_master.psi11, 499.0);
+    let paper = s.controller("paper").expect("the paper's table");
+    let gains = paper.gains.downcast_ref::<PaperSides>().expect("the paper's gains");
+    assert_eq!(gains.master.psi11, 499.0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -637,9 +639,8 @@ fn sides_are_typed_plant_data() {
         }
         other => panic!("expected a joint torque, got {other:?}"),
     }
-    let slave = s.initial_remote(sides, teleop_core::SideName::Master);
-    assert_eq!(slave.q.as_slice(), [0.1, 0.1, -0.1]);
-    let side = s.side_for(sides, teleop_core::SideName::Slave, ControllerKind::Paper);
+    let paper = s.require_controller("paper").expect("the paper's table");
+    let side = s.side_for(sides, teleop_core::SideName::Slave, paper, Runner::Simulation);
     assert_eq!(side.plant.state.q.as_slice(), [0.1, 0.1, -0.1]);
 
     let planar = Scenario::load(&configs_dir().join("planar-free-motion.toml")).unwrap();
@@ -649,24 +650,28 @@ fn sides_are_typed_plant_data() {
     assert_eq!(planar.max_gravity_torque().len(), 2);
 }
 
-/// The `config` echo (summaries) reads back to the same raw scenario, and an echo written before
-/// the kinds were typed (unused fields as `null`) still reads.
+/// The `config` echo (summaries) is the scenario as run, every controller table included, and
+/// validates again to the same scenario; `--duration` and `--rate-hz` are echoed.
 #[test]
-fn raw_scenario_round_trips_through_json() {
-    let s = Scenario::load(&configs_dir().join("comparison.toml")).unwrap();
-    let json = serde_json::to_value(&s.raw).unwrap();
+fn the_echoed_document_is_the_scenario_again() {
+    let mut s = Scenario::load(&configs_dir().join("comparison.toml")).unwrap();
+    s.set_duration(3.5).unwrap();
+    s.set_rate_hz(1000.0).unwrap();
+    let doc = &s.document;
     assert_eq!(
-        json["delays"]["master_to_slave"],
-        serde_json::json!({"kind": "sin-squared", "amplitude_s": 0.6, "omega_rad_s": 1.0})
+        doc["delays"]["master_to_slave"],
+        toml::Value::Table(toml::from_str("kind = \"sin-squared\"\namplitude_s = 0.6\nomega_rad_s = 1.0").unwrap())
     );
-    assert_eq!(json["controller"], "paper");
-    assert_eq!(json["robot"]["model"], "phantom-1.5a");
-    let back: teleop_scenario::RawScenario = serde_json::from_value(json.clone()).unwrap();
-    assert_eq!(back, s.raw);
-    let mut old = json;
-    old["delays"]["master_to_slave"]["delay_s"] = serde_json::Value::Null;
-    old["delays"]["master_to_slave"]["file"] = serde_json::Value::Null;
-    old["master"]["input"]["amplitude_m"] = serde_json::Value::Null;
-    let back: teleop_scenario::RawScenario = serde_json::from_value(old).unwrap();
-    assert_eq!(back, s.raw);
+    assert_eq!(doc["controller"].as_str(), Some("paper"));
+    for table in ["paper", "baseline", "pd", "wave"] {
+        assert!(doc.contains_key(table), "{table} is echoed");
+    }
+    assert_eq!(doc["plausibility"]["max_speed_rad_s"].as_float(), Some(20.0), "the defaults used are echoed");
+    let json = serde_json::to_value(doc).unwrap();
+    let back: toml::Table = serde_json::from_value(json).unwrap();
+    assert_eq!(&back, doc, "the JSON echo reads back");
+    let again = Scenario::from_document(doc, &s.source, &s.registry).unwrap();
+    assert_eq!((again.duration_s, again.period_us), (3.5, 1000));
+    assert_eq!(again.raw, s.raw);
+    assert_eq!(again.controller_names(), s.controller_names());
 }

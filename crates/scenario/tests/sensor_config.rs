@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use teleop_core::{Phantom, SensorConfig, SideName};
-use teleop_scenario::{ConfigError, ControllerKind, Scenario, Setup, Sides};
+use teleop_scenario::{ConfigError, Runner, Scenario, Setup, Sides};
 
 fn configs_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -76,7 +76,9 @@ fn shipped_sensor_scenarios_have_the_documented_values() {
         (a.master.plant, a.slave.plant, a.master.initial, a.slave.initial),
         (b.master.plant, b.slave.plant, b.master.initial, b.slave.initial)
     );
-    assert_eq!((c.paper_master, c.paper_slave, c.baseline), (s.paper_master, s.paper_slave, s.baseline));
+    for name in c.controller_names() {
+        assert_eq!(c.check_gains(name).unwrap(), s.check_gains(name).unwrap(), "{name}");
+    }
     assert_eq!(
         (&c.delay_master_to_slave, &c.delay_slave_to_master),
         (&s.delay_master_to_slave, &s.delay_slave_to_master)
@@ -89,7 +91,7 @@ fn no_table_means_perfect_sensors() {
         let s = load(name);
         let sides = phantom(&s);
         assert_eq!((sides.master.sensor, sides.slave.sensor), (None, None), "{name}");
-        let side = s.side_for(sides, SideName::Slave, ControllerKind::Paper);
+        let side = s.side_for(sides, SideName::Slave, s.require_controller("paper").unwrap(), Runner::Simulation);
         assert!(side.sensor().is_none(), "{name}");
     }
 }
@@ -99,7 +101,7 @@ fn a_built_side_reports_what_its_encoders_read() {
     let s = load("comparison-sensors");
     let sides = phantom(&s);
     for name in SideName::BOTH {
-        let side = s.side_for(sides, name, ControllerKind::Paper);
+        let side = s.side_for(sides, name, s.require_controller("paper").unwrap(), Runner::Simulation);
         assert_eq!(side.sensor().map(|x| *x.config()), Some(PHANTOM));
         let (q, truth) = (side.sample().q, side.plant.state.q);
         for i in 0..3 {

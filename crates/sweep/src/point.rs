@@ -3,17 +3,17 @@
 
 use std::path::Path;
 
+use teleop_core::gains::GainReport;
 use teleop_record::{write_json, CsvWriter};
-pub use teleop_scenario::{ConfigError, Scenario};
-use teleop_sim::gains::GainReport;
+pub use teleop_scenario::{ConfigError, Registry, Scenario};
 use teleop_sim::Discard;
 
 use crate::results::Metrics;
 
 /// A point's scenario text validated like a scenario file; `base_path` (the base scenario's
 /// path) names it in errors and anchors relative trace files.
-pub fn validate(text: &str, base_path: &Path) -> Result<Scenario, ConfigError> {
-    Scenario::from_toml(text, base_path)
+pub fn validate(text: &str, base_path: &Path, registry: &Registry) -> Result<Scenario, ConfigError> {
+    Scenario::from_toml_with(text, base_path, registry)
 }
 
 /// The robot's joint count.
@@ -33,25 +33,30 @@ pub struct SamplesOut<'a> {
 /// then the simulation); with `samples`, also write `samples.csv`, `summary.json` and
 /// `scenario.toml` into its directory.
 pub fn run_point(s: &Scenario, samples: Option<SamplesOut<'_>>) -> std::io::Result<Metrics> {
-    let kind = s.controller;
-    let report = GainReport::for_scenario(s, kind);
+    // A validated scenario has its default controller.
+    let invalid = |e: ConfigError| std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string());
+    let controller = s.require_controller(&s.controller).map_err(invalid)?;
+    let report = s.check_gains(&s.controller).map_err(invalid)?;
     let proven = report.proven();
-    let theta = |side: &str| report.paper.iter().find(|r| r.side == side).and_then(|r| r.theta_interval);
+    let theta = |side: &str| match &report {
+        GainReport::Paper(r) => r.iter().find(|r| r.side == side).and_then(|r| r.theta_interval),
+        _ => None,
+    };
     let m = match samples {
         Some(out) => {
             std::fs::create_dir_all(out.dir)?;
-            let mut csv = CsvWriter::create(&out.dir.join("samples.csv"), &teleop_sim::header_for(s))?;
-            let summary = teleop_sim::simulate_into(s, kind, &report, &mut csv)?;
+            let mut csv = CsvWriter::create(&out.dir.join("samples.csv"), &teleop_sim::header_for(s, controller))?;
+            let summary = teleop_sim::simulate_into(s, controller, &report, &mut csv)?;
             csv.finish()?;
             write_json(&out.dir.join("summary.json"), &summary)?;
             std::fs::write(out.dir.join("scenario.toml"), out.scenario_text)?;
             summary
         }
         // No rows kept: a point's memory does not depend on its duration.
-        None => teleop_sim::simulate_into(s, kind, &report, &mut Discard)?,
+        None => teleop_sim::simulate_into(s, controller, &report, &mut Discard)?,
     };
     Ok(Metrics {
-        controller: kind.as_str().to_string(),
+        controller: controller.name().to_string(),
         gains_proven: proven,
         theta_master: theta("master"),
         theta_slave: theta("slave"),

@@ -120,7 +120,7 @@ pub struct Validated {
 /// of the lowest failing point id names the axis, the value and the reason.
 pub fn validate_points(sweep: &Sweep) -> Result<Validated, SweepError> {
     let check = |id: usize| -> Result<usize, SweepError> {
-        point::validate(&sweep.scenario_text(id), &sweep.base_path)
+        point::validate(&sweep.scenario_text(id), &sweep.base_path, &sweep.registry)
             .map(|s| point::joints(&s))
             .map_err(|e| point_error(sweep, id, e))
     };
@@ -348,7 +348,7 @@ fn prepare_dir(out: &Path, results_path: &Path, manifest: &Manifest, resume: boo
 fn run_one(sweep: &Sweep, id: usize, samples_dir: Option<&Path>) -> Result<Row, SweepError> {
     let started = Instant::now();
     let text = sweep.scenario_text(id);
-    let scenario = point::validate(&text, &sweep.base_path).map_err(|e| point_error(sweep, id, e))?;
+    let scenario = point::validate(&text, &sweep.base_path, &sweep.registry).map_err(|e| point_error(sweep, id, e))?;
     let samples = samples_dir.map(|dir| SamplesOut { dir, scenario_text: &text });
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| point::run_point(&scenario, samples)));
     let (metrics, verdict) = match outcome {

@@ -38,6 +38,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+use teleop_scenario::Registry;
 use toml::{Table, Value};
 
 use crate::diverged::Thresholds;
@@ -152,19 +153,31 @@ pub struct Sweep {
     points: usize,
     /// The dimension of each axis.
     dim_of: Vec<usize>,
+    /// The controllers a point may name (the executable's).
+    pub registry: Registry,
 }
 
 impl Sweep {
     /// Read and check a sweep file (not yet its points as scenarios: see
     /// [`crate::runner::validate_points`]).
     pub fn load(file: &Path) -> Result<Sweep, SweepError> {
+        Sweep::load_with(file, &Registry::builtin())
+    }
+
+    /// [`Sweep::load`], its points' controllers those of `registry`.
+    pub fn load_with(file: &Path, registry: &Registry) -> Result<Sweep, SweepError> {
         let text = std::fs::read_to_string(file)
             .map_err(|e| SweepError::File { file: file.to_path_buf(), reason: format!("cannot read: {e}") })?;
-        Sweep::from_toml(&text, file)
+        Sweep::from_toml_with(&text, file, registry)
     }
 
     /// Check sweep text; `file` names it in errors and anchors `base`.
     pub fn from_toml(text: &str, file: &Path) -> Result<Sweep, SweepError> {
+        Sweep::from_toml_with(text, file, &Registry::builtin())
+    }
+
+    /// [`Sweep::from_toml`], its points' controllers those of `registry`.
+    pub fn from_toml_with(text: &str, file: &Path, registry: &Registry) -> Result<Sweep, SweepError> {
         let fail = |reason: String| SweepError::File { file: file.to_path_buf(), reason };
         let raw: RawSweep = toml::from_str(text).map_err(|e| fail(e.to_string().trim_end().to_string()))?;
         if raw.name.trim().is_empty() {
@@ -296,6 +309,7 @@ impl Sweep {
             fingerprint: h.hex(),
             points,
             dim_of,
+            registry: registry.clone(),
         })
     }
 

@@ -4,9 +4,8 @@
 use serde::{Deserialize, Serialize};
 use teleop_core::controller::{AnyController, BaselineController, BaselineGains};
 use teleop_core::gains::{check_baseline, GainReport};
-use teleop_core::Robot;
 
-use crate::registry::{CheckContext, ControllerDef, SideContext, Table};
+use crate::registry::{CheckContext, ControllerDef, RobotKind, SideContext, Table};
 use crate::ConfigError;
 
 /// `[baseline]` as written.
@@ -38,11 +37,11 @@ impl ControllerDef for Baseline {
         })
     }
 
-    fn build<const N: usize, R: Robot<N> + Clone>(g: &BaselineGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
+    fn build<const N: usize, R: RobotKind<N>>(g: &BaselineGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         AnyController::Baseline(BaselineController::new(*g, ctx.tau_max(), ctx.robot().clone()))
     }
 
-    fn check<const N: usize, R: Robot<N>>(g: &BaselineGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
+    fn check<const N: usize, R: RobotKind<N>>(g: &BaselineGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let gamma = ctx.robot().max_gravity_torque();
         let side = |name| check_baseline(name, g, ctx.scenario.tau_max_nm, gamma.as_slice());
         GainReport::Baseline([side("master"), side("slave")])

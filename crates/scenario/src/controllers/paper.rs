@@ -4,9 +4,9 @@
 use serde::{Deserialize, Serialize};
 use teleop_core::controller::{AnyController, PaperController, PaperGains};
 use teleop_core::gains::{check_paper, GainReport};
-use teleop_core::{Robot, SideName};
+use teleop_core::SideName;
 
-use crate::registry::{CheckContext, ControllerDef, SideContext, Table, TableCheck};
+use crate::registry::{CheckContext, ControllerDef, RobotKind, SideContext, Table, TableCheck};
 use crate::ConfigError;
 
 /// `[paper.master]` and `[paper.slave]`.
@@ -71,12 +71,12 @@ impl ControllerDef for Paper {
         })
     }
 
-    fn build<const N: usize, R: Robot<N> + Clone>(g: &PaperSides, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
+    fn build<const N: usize, R: RobotKind<N>>(g: &PaperSides, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         AnyController::Paper(PaperController::new(*g.side(ctx.side), ctx.tau_max()))
     }
 
     /// Each side's `P2` must cover the rate of the delay on what it *receives*.
-    fn check<const N: usize, R: Robot<N>>(g: &PaperSides, ctx: &CheckContext<'_, N, R>) -> GainReport {
+    fn check<const N: usize, R: RobotKind<N>>(g: &PaperSides, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let s = ctx.scenario;
         let dt = s.period_s();
         GainReport::Paper([

@@ -5,9 +5,9 @@ use serde::{Deserialize, Serialize};
 use teleop_core::controller::AnyController;
 use teleop_core::gains::{check_pd, GainReport, InertiaBound};
 use teleop_core::pd::{PdController, PdGains};
-use teleop_core::{Robot, SideName};
+use teleop_core::SideName;
 
-use crate::registry::{CheckContext, ControllerDef, SideContext, Table};
+use crate::registry::{CheckContext, ControllerDef, RobotKind, SideContext, Table};
 use crate::ConfigError;
 
 /// `[pd.master]` and `[pd.slave]` as written.
@@ -75,12 +75,12 @@ impl ControllerDef for Pd {
         })
     }
 
-    fn build<const N: usize, R: Robot<N> + Clone>(g: &PdSpec, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
+    fn build<const N: usize, R: RobotKind<N>>(g: &PdSpec, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         AnyController::Pd(PdController::new(g.gains::<N>(ctx.side), ctx.tau_max(), ctx.robot().clone()))
     }
 
     /// (PD-2) needs the inertia's smallest eigenvalue, with the hand's mass on the master.
-    fn check<const N: usize, R: Robot<N>>(g: &PdSpec, ctx: &CheckContext<'_, N, R>) -> GainReport {
+    fn check<const N: usize, R: RobotKind<N>>(g: &PdSpec, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let s = ctx.scenario;
         let inertia_m = InertiaBound::of(ctx.robot(), ctx.hand_mass());
         let inertia_s = InertiaBound::of(ctx.robot(), None);

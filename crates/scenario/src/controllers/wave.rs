@@ -5,9 +5,8 @@ use serde::{Deserialize, Serialize};
 use teleop_core::controller::AnyController;
 use teleop_core::gains::{check_wave, GainReport, InertiaBound};
 use teleop_core::wave::{DelayGain, WaveController, WaveGains};
-use teleop_core::Robot;
 
-use crate::registry::{CheckContext, ControllerDef, Runner, SideContext, Table};
+use crate::registry::{CheckContext, ControllerDef, RobotKind, Runner, SideContext, Table};
 use crate::ConfigError;
 
 /// How the wave receiver scales incoming waves for the delay's rate, as written.
@@ -104,13 +103,13 @@ impl ControllerDef for Wave {
         })
     }
 
-    fn build<const N: usize, R: Robot<N> + Clone>(g: &WaveGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
+    fn build<const N: usize, R: RobotKind<N>>(g: &WaveGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         let gains = Wave::gains_for(g, ctx.runner);
         let incoming = ctx.incoming_delay().clone();
         AnyController::Wave(WaveController::new(ctx.side, gains, ctx.tau_max(), ctx.robot().clone(), incoming))
     }
 
-    fn check<const N: usize, R: Robot<N>>(g: &WaveGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
+    fn check<const N: usize, R: RobotKind<N>>(g: &WaveGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let s = ctx.scenario;
         let inertia_m = InertiaBound::of(ctx.robot(), ctx.hand_mass());
         let inertia_s = InertiaBound::of(ctx.robot(), None);

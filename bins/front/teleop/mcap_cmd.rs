@@ -4,38 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use teleop_front::Failure;
 use teleop_record::mcap::{entries, JsonMessage, Recorder, RowLayout};
 use teleop_record::CsvWriter;
-use teleop_scenario::Scenario;
+use teleop_scenario::{Configured, Scenario};
 
-/// The simulation's channels: per side `/R/joints`, `/R/torque`, `/R/estimate` (the fields of
-/// the nodes' channels of the same names), and `/delay` (`T_m`, `T_s` at the tick).
-pub fn sim_layout(s: &Scenario) -> std::io::Result<RowLayout> {
-    let n = s.robot.joints();
-    let header = teleop_sim::header(n);
-    let cols = |p: &str| (1..=n).map(|i| format!("{p}{i}")).collect::<Vec<_>>();
-    let mut l = RowLayout::new(&header, "t")?;
-    for (role, x) in [("master", "m"), ("slave", "s")] {
-        l = l
-            .channel(&format!("/{role}/joints"), "teleop.Joints", 1)
-            .columns("q", cols(&format!("q{x}")))?
-            .columns("dq", cols(&format!("dq{x}")))?
-            .columns("e", cols(&format!("e{x}")))?
-            .channel(&format!("/{role}/torque"), "teleop.Torque", 1)
-            .columns("tau", cols(&format!("tau{x}")))?
-            .columns("taubar", cols(&format!("taubar{x}")))?
-            .constant("tau_max", s.tau_max_nm)
-            .constant("tau_min", -s.tau_max_nm)
-            .channel(&format!("/{role}/estimate"), "teleop.Estimate", 1)
-            .column("w1", &format!("w{x}1"))?
-            .column("w2", &format!("w{x}2"))?;
-        if role == "slave" {
-            l = l.column("phi", "phi")?;
-        }
-    }
-    Ok(l.channel("/delay", "teleop.Delay", 1).column("m2s_s", "delay_m_s")?.column("s2m_s", "delay_s_s")?)
-}
+use crate::Failure;
 
 /// `samples.csv` and the MCAP recording from the same rows.
 pub struct Tee<'a> {
@@ -53,9 +26,13 @@ impl teleop_sim::RowSink for Tee<'_> {
     }
 }
 
-/// Open the simulation's recording at `path`.
-pub fn open_sim(s: &Scenario, controller: &str, path: &Path) -> std::io::Result<(Recorder, RowLayout, JsonMessage)> {
-    let layout = sim_layout(s)?;
+/// Open the simulation's recording at `path` (its channels: `teleop_sim::columns`).
+pub fn open_sim(
+    s: &Scenario,
+    controller: &Configured,
+    path: &Path,
+) -> std::io::Result<(Recorder, RowLayout, JsonMessage)> {
+    let layout = teleop_sim::columns::layout_for(s, controller)?;
     let mut rec = Recorder::new(Some(path), None, &layout.defs())
         .map_err(|e| std::io::Error::new(e.kind(), format!("--mcap {}: {e}", path.display())))?;
     rec.metadata(
@@ -63,7 +40,7 @@ pub fn open_sim(s: &Scenario, controller: &str, path: &Path) -> std::io::Result<
         entries([
             ("role", "sim".to_string()),
             ("scenario", s.name.clone()),
-            ("controller", controller.to_string()),
+            ("controller", controller.name().to_string()),
             ("rate_hz", s.rate_hz.to_string()),
             ("duration_s", s.duration_s.to_string()),
             ("tau_max_nm", s.tau_max_nm.to_string()),

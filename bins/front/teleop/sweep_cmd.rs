@@ -13,6 +13,8 @@ use teleop_sweep::runner::{cancel_on_signals, default_jobs, validate_points};
 use teleop_sweep::table::DEFAULT_METRIC;
 use teleop_sweep::{RunOptions, Shard, Sweep, SweepError};
 
+use teleop_scenario::Registry;
+
 use crate::Failure;
 
 /// Run a sweep: `teleop sweep SWEEP.toml --out DIR`, or one of the actions below.
@@ -99,7 +101,7 @@ fn usage(msg: String) -> Failure {
     Failure { code: 2, error: anyhow!(msg) }
 }
 
-pub fn run(args: SweepArgs) -> Result<(), Failure> {
+pub fn run(args: SweepArgs, registry: &Registry) -> Result<(), Failure> {
     match args.action {
         Some(Action::Merge { dirs, out }) => {
             let r = teleop_sweep::merge::merge(&dirs, &out).map_err(failure)?;
@@ -121,12 +123,12 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
             print!("{}", teleop_sweep::table::render(&dir, &metric, top).map_err(failure)?);
             Ok(())
         }
-        Some(Action::Show { sweep, point }) => show(&sweep, point),
+        Some(Action::Show { sweep, point }) => show(&sweep, point, registry),
         None => {
             let (Some(sweep), Some(out)) = (args.sweep, args.out) else {
                 return Err(usage("teleop sweep: give a sweep file and --out DIR".into()));
             };
-            let sweep = Sweep::load(&sweep).map_err(failure)?;
+            let sweep = Sweep::load_with(&sweep, registry).map_err(failure)?;
             let mut opts = RunOptions::new(out);
             opts.jobs = match args.jobs {
                 Some(0) => return Err(usage("--jobs must be at least 1".into())),
@@ -185,8 +187,8 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
     }
 }
 
-fn show(path: &std::path::Path, point: Option<usize>) -> Result<(), Failure> {
-    let sweep = Sweep::load(path).map_err(failure)?;
+fn show(path: &std::path::Path, point: Option<usize>, registry: &Registry) -> Result<(), Failure> {
+    let sweep = Sweep::load_with(path, registry).map_err(failure)?;
     if let Some(id) = point {
         if id >= sweep.len() {
             return Err(usage(format!(
@@ -196,7 +198,7 @@ fn show(path: &std::path::Path, point: Option<usize>) -> Result<(), Failure> {
             )));
         }
         let text = sweep.scenario_text(id);
-        teleop_sweep::point::validate(&text, &sweep.base_path).map_err(|e| Failure { code: 2, error: e.into() })?;
+        teleop_sweep::point::validate(&text, &sweep.base_path, registry).map_err(|e| Failure { code: 2, error: e.into() })?;
         println!("# point {id} of sweep {:?}: {}", sweep.name, sweep.describe(id));
         print!("{text}");
         return Ok(());

@@ -1,0 +1,195 @@
+//! A node's tick allocates nothing: a counting global allocator, armed only on the test's thread
+//! and for the span of the tick, over thousands of ticks with real loopback traffic in (valid
+//! authenticated, unauthenticated and malformed datagrams) and out, with the watchdog running:
+//! the whole shell (socket, core, row and event queues), state and wave exchanges, with and
+//! without the sensor model.
+//!
+//! The allocator is global to the crate's test binary, whose tests run on parallel threads. The
+//! count is therefore kept per thread (a thread-local `Option<u64>`: `None` when not armed), so
+//! an allocation on any other thread (another test, the node's writer thread) can never reach
+//! it; `counts_only_the_armed_thread` checks that, and that an allocation in the armed span is
+//! counted (so the zero below is not the zero of a counter that never counts).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::hint::black_box;
+use std::net::UdpSocket;
+use std::path::Path;
+use std::sync::{Arc, Barrier};
+
+use teleop_core::{Phantom, SideName};
+use teleop_rt::TickSlot;
+use teleop_scenario::{Scenario, Setup};
+use teleop_wire::{encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
+
+use crate::node::NodeTick;
+use crate::tick::{CoreConfig, NodeCore};
+
+struct Counting;
+
+thread_local! {
+    /// Allocator calls on this thread since it was armed; `None`: not armed. Const-initialised
+    /// and without a destructor, so the allocator can use it at any time without allocating.
+    static COUNT: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+fn note() {
+    // `try_with`: never panic inside the allocator, even while a thread is being torn down.
+    let _ = COUNT.try_with(|c| {
+        if let Some(n) = c.get() {
+            c.set(Some(n + 1));
+        }
+    });
+}
+
+// SAFETY: forwards every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        // SAFETY: the caller's guarantees for `alloc` are passed on as they are.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        note();
+        // SAFETY: `ptr` was allocated by `System` through this allocator with `layout`.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        // SAFETY: as for `dealloc`; `new_size` is the caller's, checked by the caller.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Run `f` with counting armed on this thread; its result and the allocator calls it made here.
+fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    COUNT.with(|c| c.set(Some(0)));
+    let r = f();
+    let n = COUNT.with(|c| c.replace(None)).expect("still armed");
+    (r, n)
+}
+
+#[test]
+fn counts_only_the_armed_thread() {
+    // An allocation (and its free) in the armed span is counted.
+    let ((), n) = counting(|| drop(black_box(Vec::<u64>::with_capacity(black_box(64)))));
+    assert!(n >= 2, "an allocation and a free in the armed span counted {n}");
+    // Another thread allocating during the armed span is not (the barrier allocates nothing).
+    let barrier = Arc::new(Barrier::new(2));
+    let other = {
+        let barrier = barrier.clone();
+        std::thread::spawn(move || {
+            barrier.wait();
+            let v: Vec<Vec<u8>> = (0..1000).map(|i| vec![0u8; 16 + i]).collect();
+            drop(black_box(v));
+            barrier.wait();
+        })
+    };
+    let ((), n) = counting(|| {
+        barrier.wait();
+        barrier.wait();
+    });
+    other.join().expect("allocating thread");
+    assert_eq!(n, 0, "allocations of another thread were counted here");
+}
+
+const PERIOD_NS: u64 = 2_000_000;
+const MASTER_SESSION: u64 = 7;
+
+/// A slave datagram of tick `k` (session 99, echoing the master): a state, or a small wave.
+fn slave_datagram(kind: Kind, k: u64, key: Option<&Key>, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
+    let t = k as f64 * PERIOD_NS as f64 * 1e-9;
+    let second = if kind == Kind::SlaveWave { [0.05 * t.cos(), 0.02, 0.0] } else { [0.0; 3] };
+    let msg = StateMessage::new(kind, 99, k, k * PERIOD_NS, &[0.1 * t.sin(), 0.1, -0.1], &second)
+        .expect("valid")
+        .echoing(MASTER_SESSION);
+    match key {
+        Some(key) => encode_authenticated(&msg, key, buf).expect("fits"),
+        None => encode(&msg, buf).expect("fits"),
+    }
+}
+
+/// 6 000 ticks of a keyed master of `scenario` running `controller`, its peer on loopback sending
+/// `kind` datagrams every tick and garbage, unauthenticated datagrams and the other family every
+/// 7th; every 1000th tick after a missed deadline (the plant coasts over it). Asserts no
+/// allocation in ticks 500 and on (before that, warm-up: the first ticks may fault in lazily
+/// created state, socket buffers, the queue) and that the ticks did the work.
+fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{scenario}.toml"));
+    let s = Scenario::load(&path).expect("loads");
+    let Setup::Phantom(sides) = &s.setup else { panic!("a PHANToM scenario") };
+    let key = Key::new([5; 32]);
+    let node_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let peer = UdpSocket::bind("127.0.0.1:0").expect("bind peer");
+    let node_addr = node_sock.local_addr().expect("addr");
+    let config = CoreConfig {
+        role: SideName::Master,
+        session_id: MASTER_SESSION,
+        peer: peer.local_addr().expect("addr"),
+        accept_from: None,
+        key: Some(key.clone()),
+    };
+    let core = NodeCore::<3, Phantom>::new(&s, sides, s.require_controller(controller).expect("has it"), config);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let header = core.columns().header();
+    let (rows, writer) = teleop_record::rows::spawn(&dir.path().join("samples.csv"), header, 1 << 14).expect("writer");
+    let (events_tx, events) = crossbeam_channel::bounded(1024);
+    let mut node = NodeTick::new(core, node_sock, rows, events_tx).expect("node");
+    let other = if kind == Kind::SlaveWave { Kind::SlaveState } else { Kind::SlaveWave };
+    let mut buf = [0u8; MAX_DATAGRAM];
+    let (mut counted, mut allocations) = (0u64, 0u64);
+    for k in 0..6000u64 {
+        let n = slave_datagram(kind, k, Some(&key), &mut buf);
+        peer.send_to(&buf[..n], node_addr).expect("send");
+        if k % 7 == 0 {
+            peer.send_to(b"not a datagram of ours", node_addr).expect("send");
+            let n = slave_datagram(kind, k, None, &mut buf);
+            peer.send_to(&buf[..n], node_addr).expect("send");
+            let n = slave_datagram(other, k, Some(&key), &mut buf);
+            peer.send_to(&buf[..n], node_addr).expect("send");
+        }
+        let skipped = u64::from(k % 1000 == 999);
+        let slot = TickSlot { index: k, deadline_ns: k * PERIOD_NS, lateness_ns: 1_000, skipped };
+        if k >= 500 {
+            let ((), n) = counting(|| node.tick(slot, k * PERIOD_NS + 1_000));
+            allocations += n;
+            counted += 1;
+        } else {
+            node.tick(slot, k * PERIOD_NS + 1_000);
+        }
+        while events.try_recv().is_ok() {}
+    }
+    assert_eq!(allocations, 0, "{scenario} {controller}: {allocations} allocations in {counted} ticks");
+    // The ticks did real work: datagrams were received, garbage and strangers rejected, rows
+    // written.
+    let summary = node.summary();
+    let p = &summary.packets;
+    assert!(p.received > 5000, "{p:?}");
+    assert!(p.rejected_by_reason.unauthenticated > 800 && p.rejected_by_reason.kind > 800, "{p:?}");
+    assert!(p.rejected_by_reason.length > 800, "{p:?}");
+    assert_eq!(summary.overruns, 6);
+    drop(node);
+    assert_eq!(writer.join().expect("writer thread").expect("writer io"), 6000);
+}
+
+#[test]
+fn a_node_tick_allocates_nothing() {
+    ticks_allocate_nothing("comparison", "paper", Kind::SlaveState);
+}
+
+/// With the sensor model on (quantization, filters and seeded noise, docs/MODEL.md section 1.6).
+#[test]
+fn a_node_tick_with_sensors_allocates_nothing() {
+    ticks_allocate_nothing("comparison-sensors-noisy", "paper", Kind::SlaveState);
+}
+
+/// A wave master (docs/CONTROLLERS.md 2.6: credits per accepted datagram, the estimated rate
+/// gain's ring, the outgoing wave): valid slave waves every tick, slave states (the other family,
+/// refused as `kind`) and garbage in between.
+#[test]
+fn a_wave_node_tick_allocates_nothing() {
+    ticks_allocate_nothing("comparison", "wave", Kind::SlaveWave);
+}
