@@ -87,7 +87,7 @@ fn sim_wave(scenario: &Path, out: &Path) -> SimSummary {
     SimSummary::of_run(out)
 }
 
-/// CONTROLLERS.md 2.3: with the guard on, the energy the master's receiver used is at most what
+/// docs/CONTROLLERS.md 2.3: with the guard on, the energy the master's receiver used is at most what
 /// the slave sent, and the other way round, per joint, at every tick (the summary's minimum of
 /// `E_sent - E_recv` over the run's ticks), on every shipped scenario that has wave gains. The
 /// scenarios without (the planar arm) refuse `--controller wave` with a message that says so.
@@ -124,7 +124,7 @@ fn wave_energy_guard_holds_on_every_shipped_scenario() {
 
 /// The same test can fail: with the guard off and a rate gain that does not match the profile
 /// (`f = 1` on the paper's time-varying delays) the channel creates energy, and the summary's
-/// margin goes below zero on some joint (CONTROLLERS.md 2.3 reports about -0.005 J).
+/// margin goes below zero on some joint (docs/CONTROLLERS.md 2.3 reports about -0.005 J).
 #[test]
 fn without_the_guard_the_channel_creates_energy() {
     let tmp = tempfile::tempdir().expect("temp dir");
@@ -163,7 +163,7 @@ fn without_the_guard_the_channel_creates_energy() {
     println!("unguarded, f = 1: least E_sent - E_recv = {least:e} J");
 }
 
-/// `teleop check-gains` prints CONTROLLERS.md 1.4's and 2.8's reports for the defaults.
+/// `teleop check-gains` prints docs/CONTROLLERS.md 1.4's and 2.8's reports for the defaults.
 #[test]
 fn check_gains_prints_the_pd_and_wave_reports() {
     let r = teleop(["check-gains", &path_str(&config("comparison"))]);

@@ -1,22 +1,19 @@
-//! Attacks on the link (issue 8's findings 1, 2, 5 and 6) against the real `master` and `slave`
-//! on loopback, connected directly (no proxy: the proxy's own findings are tested with it). The
+//! Attacks on the link (replays across runs, absurd values, the one-datagram lock-out, keyless
+//! nodes) against the real `master` and `slave`
+//! on loopback, connected directly (no proxy: the attacks on the proxy are tested with it). The
 //! master sends through a relay of the test where the attack needs its datagrams.
 //!
 //! Each test states the attack and what the link must still do: keep tracking the live master
 //! (final state `tracking`, never `safe`, one peer session, the tracking error of a clean run),
 //! and count the attack under its reason. The counts are exact where the test sent the datagrams
 //! itself (loopback loses nothing); bounds elsewhere carry their margin.
-//!
-//! `TELEOP_ATTACK_BIN_DIR=<dir>` runs the same attacks against another build's `master` and
-//! `slave` (e.g. the commit before protocol version 2: the datagrams are forged in whatever
-//! version the nodes speak), to show what that build did: the tests then fail.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use crate::util::attack::{
-    free_addr, key_file, other_build, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra, Hook,
+    free_addr, key_file, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra, Hook,
     Relay,
 };
 use crate::util::summary::norm;
@@ -62,7 +59,7 @@ fn relayed_run(
     relay
 }
 
-/// Finding 1: datagrams recorded from an earlier authenticated run, replayed to a freshly
+/// Replay across runs: datagrams recorded from an earlier authenticated run, replayed to a freshly
 /// started slave (same key), are refused as `unproven_session` (they echo the earlier slave's
 /// session), and the slave keeps tracking the live master. (Before version 2: taken for a peer
 /// restart, the live master refused as `old_session`, the slave followed the recording, then
@@ -106,7 +103,7 @@ fn a_recording_of_an_earlier_run_cannot_take_over_a_fresh_slave() {
     assert!(slave.authenticated());
 }
 
-/// Finding 2: one datagram with `q1 = 1e300` in the live session, with the next sequence number
+/// Absurd values: one datagram with `q1 = 1e300` in the live session, with the next sequence number
 /// and a valid tag (the attacker has the key; or a faulty peer), is refused as `implausible`;
 /// the slave keeps tracking. (Before: accepted; the slave sat at its joint limits for the rest
 /// of the run, torque saturated most of the time, while the link stayed `tracking`.)
@@ -145,7 +142,7 @@ fn one_absurd_sample_is_refused() {
     assert_eq!(slave.rejected(), 1, "{slave}");
 }
 
-/// Finding 5: in plain mode (no key), one spoofed datagram of the live session with sequence
+/// One-datagram lock-out: in plain mode (no key), one spoofed datagram of the live session with sequence
 /// `u64::MAX` is refused as `sequence_jump`, and one of a new session id (from a spoofer who
 /// cannot know the slave's session, so it echoes another) as `unproven_session`; neither locks
 /// the link. (Before: the first made every later datagram a duplicate, the second was taken for a
@@ -167,7 +164,7 @@ fn plain_mode_is_not_locked_by_one_spoofed_datagram() {
             } else if t >= 2.5 && done == 1 {
                 d.session = 0x5eed_5eed_5eed_5eed;
                 d.sequence += 1;
-                d.echo = d.echo.map(|_| 0x0bad_0bad_0bad_0bad);
+                d.echo = 0x0bad_0bad_0bad_0bad;
             } else {
                 return;
             }
@@ -188,7 +185,7 @@ fn plain_mode_is_not_locked_by_one_spoofed_datagram() {
     assert!(!slave.authenticated());
 }
 
-/// Finding 6: a slave without a key, sent tagged datagrams by a master with one, refuses every
+/// A keyless node: a slave without a key, sent tagged datagrams by a master with one, refuses every
 /// one as `unexpected_tag` and says so in its log; started without a key, it warns once that
 /// anyone who can reach its port can steer it. (Before: it took the tagged datagrams, tag
 /// unchecked, and said nothing: a key on one side gave an unauthenticated link.)
@@ -232,9 +229,6 @@ fn a_keyless_node_refuses_tagged_datagrams_and_says_so() {
     // And the one-line result says so.
     assert!(log.contains("link NOT authenticated; "), "{log}");
     assert!(master.log_text().contains("link authenticated; "), "the master's result line");
-    if other_build() {
-        eprintln!("ATTACK (6) ran against {}", crate::util::attack::exe("slave"));
-    }
 }
 
 /// Deliverable 2's other half: a node whose own plant leaves the plausibility bounds goes safe

@@ -1,15 +1,16 @@
-//! Attacks on the delay proxy (issue 8, findings 3 and 4), with the real binaries on loopback.
+//! Attacks on the delay proxy (forged timestamps, strangers at its ports), with the real
+//! binaries on loopback.
 //!
 //! The nodes are authenticated, so a forged datagram that reaches one is refused there and
 //! counted: a node's `rejected` counter tells whether the proxy forwarded it. What the tests
 //! check beyond that is what the forgeries could do through the proxy alone.
 //!
-//! - Finding 3: datagrams with the live session id and huge timestamps, sent to the proxy's
+//! - Forged timestamps: datagrams with the live session id and huge timestamps, sent to the proxy's
 //!   listening port from the address the proxy takes the master's datagrams from (a relay in
 //!   front of the master; the proxy has no key), used to set the send-time mapping to 0: the
 //!   delay vanished. Now they are refused as implausible and the slave's sample age stays at the
 //!   profile's delay.
-//! - Finding 4: datagrams from any other address used to be forwarded. Now they are refused and
+//! - Strangers: datagrams from any other address used to be forwarded. Now they are refused and
 //!   counted.
 //! - With `--key-file` the proxy refuses whatever does not verify under the key, before reading
 //!   its timestamp.
@@ -130,8 +131,8 @@ fn sample_age_against_profile(slave_dir: &Path, from_s: f64) -> (usize, f64, f64
     (checked, worst, short as f64 / checked.max(1) as f64)
 }
 
-/// Finding 3: four datagrams with the live session id and huge timestamps (the 5.65 s of the
-/// issue, 1000 s ahead, `u64::MAX / 2`, `u64::MAX`), then a zero and a backward (10 s) one, sent
+/// Forged timestamps: four datagrams with the live session id and huge timestamps (the 5.65 s of the
+/// measured attack, 1000 s ahead, `u64::MAX / 2`, `u64::MAX`), then a zero and a backward (10 s) one, sent
 /// at t = 2.5 s from the address the proxy takes as the master's (the proxy holds no key). The
 /// proxy refuses all six as implausible and forwards none (the slave rejected nothing); the slave's
 /// sample age stays at T_m(t) for the rest of the run, the applied delay within 1 ms of T(t) at
@@ -170,7 +171,7 @@ fn forged_huge_timestamps_do_not_take_the_delay_away() {
     let sim = simulate(&config("comparison"), duration, &out.join("sim"));
     let (got, want) = (norm(&ss.rms_error()), norm(&sim.rms_error("slave")));
     eprintln!(
-        "ATTACK finding 3: slave rejected {} | {rows} rows after the attack: smallest age - T_m {:.2} ms, {:.1} % of rows more than 1 ms short | |applied - T| p99 m2s {} us, s2m {} us | slave RMS error {got:.6} vs clean {want:.6} ({:+.2} %)",
+        "ATTACK forged timestamps: slave rejected {} | {rows} rows after the attack: smallest age - T_m {:.2} ms, {:.1} % of rows more than 1 ms short | |applied - T| p99 m2s {} us, s2m {} us | slave RMS error {got:.6} vs clean {want:.6} ({:+.2} %)",
         ss.rejected(),
         worst * 1e3,
         100.0 * short,
@@ -202,7 +203,7 @@ fn forged_huge_timestamps_do_not_take_the_delay_away() {
     assert_eq!((c.refused_source(M2S), c.bad_tag(M2S), c.implausible_timestamp(S2M)), (0, 0, 0), "{report}");
 }
 
-/// Finding 4: datagrams from a stranger's address (another socket on the same host) to both of
+/// Strangers: datagrams from a stranger's address (another socket on the same host) to both of
 /// the proxy's listening ports, 1000 each between t = 1 s and t = 4 s (random bytes, some with
 /// the protocol's magic): refused and counted exactly, none forwarded (neither node rejected
 /// anything), the run as clean as without them. (The proxy of 81242ea forwarded them all: the
@@ -250,7 +251,7 @@ fn datagrams_from_strangers_are_refused_and_counted() {
     let ss = NodeSummary::of_run(&out.join("slave"));
     let report = format!("master {ms}\nslave {ss}");
     eprintln!(
-        "ATTACK finding 4: sent {} + {} from a stranger; rejected by the slave {}, by the master {}",
+        "ATTACK strangers: sent {} + {} from a stranger; rejected by the slave {}, by the master {}",
         sent[0],
         sent[1],
         ss.rejected(),

@@ -1,4 +1,4 @@
-//! The MCAP recording and the live view (issue 11), checked from outside: the recordings are
+//! The MCAP recording and the live view, checked from outside: the recordings are
 //! read with the Python `mcap` package (`tests/py/check_mcap.py`; `.ci/run` installs it) and the
 //! live server is read by a Foxglove WebSocket client written against the published protocol
 //! with Python's standard library (`tests/py/live_client.py`), neither of them the project's code.

@@ -7,7 +7,7 @@
 //! numbers, regenerate it, and review the diff, with
 //!
 //! ```text
-//! UPDATE_SNAPSHOTS=1 cargo test --release --test tests snapshot
+//! UPDATE_SNAPSHOTS=1 cargo test --profile ci --test tests snapshot
 //! ```
 //!
 //! Numbers compare within 1e-9, absolute for values up to 1 in magnitude and relative above
@@ -132,7 +132,7 @@ fn compare(at: &str, want: &Value, got: &Value, diffs: &mut Vec<String>) {
 #[test]
 fn sim_metrics_match_the_snapshot() {
     let runs = current_metrics();
-    let how = "regenerate with `UPDATE_SNAPSHOTS=1 cargo test --release --test tests snapshot` (and review the diff)";
+    let how = "regenerate with `UPDATE_SNAPSHOTS=1 cargo test --profile ci --test tests snapshot` (and review the diff)";
     let path = snapshot_path();
     if update_requested() {
         let mut entries = Map::new();

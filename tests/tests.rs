@@ -1,4 +1,4 @@
-//! The black-box tests, one binary: `cargo test --release --test tests [filter]`. The real-time
+//! The black-box tests, one binary: `cargo test --profile ci --test tests [filter]`. The real-time
 //! ones (`network`, `faults`) spawn the release executables and take `util::serial()`, so they
 //! run one at a time and alone; every other test that keeps a core busy takes a shared guard
 //! (`util::guard`).

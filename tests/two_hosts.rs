@@ -1,4 +1,4 @@
-//! Issue 8, item 5: two hosts in the harness. `scripts/run-netns.sh`'s setup as a test: two
+//! Two hosts in the harness. `scripts/run-netns.sh`'s setup as a test: two
 //! network namespaces joined by a veth pair, the master on one (10.77.0.1), the slave and the
 //! delay proxy on the other (10.77.0.2), the link authenticated with a fresh key that the proxy
 //! verifies too; held to the loopback harness's figures (`tests/network.rs`). Needs root (CI runs

@@ -1,8 +1,6 @@
-//! What the link attack tests (`tests/link_attacks.rs`) need besides the other helpers: the
-//! executables under attack (the build's own, or an earlier build's, to show what it did), a
-//! datagram reader and writer that knows both protocol versions (so the same attacks run against
-//! a v1 build), a relay that forwards a node's datagrams and keeps copies, and the summary keys
-//! the other readers do not have.
+//! What the link attack tests (`tests/link_attacks.rs`) need besides the other helpers: a
+//! datagram reader and writer field by field (to forge what a node sent), a relay that forwards
+//! a node's datagrams and keeps copies, and the summary keys the other readers do not have.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
@@ -14,29 +12,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 use super::proc::{node_args, MASTER, SLAVE};
-use super::{config, path_str, Proc};
-
-/// Set to a directory holding `master` and `slave` of another build (e.g. the commit before the
-/// link's version 2) to run the attacks against those instead of this build's.
-pub const BIN_DIR_VAR: &str = "TELEOP_ATTACK_BIN_DIR";
-
-/// The executable `name` (`master` or `slave`) under attack.
-pub fn exe(name: &str) -> String {
-    match std::env::var_os(BIN_DIR_VAR) {
-        Some(dir) => path_str(&Path::new(&dir).join(name)),
-        None => match name {
-            "master" => MASTER.to_string(),
-            "slave" => SLAVE.to_string(),
-            other => panic!("no executable {other} under attack"),
-        },
-    }
-}
-
-/// True when the attacks run against another build (their expectations are this build's: the
-/// test says what the other build did by failing).
-pub fn other_build() -> bool {
-    std::env::var_os(BIN_DIR_VAR).is_some()
-}
+use super::{config, Proc};
 
 /// A 32-byte link key as 64 hex digits in `dir/link.key`, mode 600; its path.
 pub fn key_file(dir: &Path, key: [u8; 32]) -> PathBuf {
@@ -91,20 +67,19 @@ pub fn spawn_node(
 ) -> Proc {
     let cpu = if role == "slave" { 1 } else { 0 };
     let args = node_args(scenario, bind, peer, &out.join(role), duration, start_ms, cpu, extra);
-    Proc::spawn(role, &exe(role), &args, &out.join(format!("{role}.log")))
+    let exe = if role == "master" { MASTER } else { SLAVE };
+    Proc::spawn(role, exe, &args, &out.join(format!("{role}.log")))
 }
 
-/// A state datagram of either protocol version, read field by field (the layouts of PROTOCOL.md:
-/// version 2, and version 1 without `echo`), to be changed and written back in its own version.
+/// A state datagram read field by field (the layout of PROTOCOL.md), to be changed and written
+/// back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Datagram {
-    pub version: u16,
     pub kind: u8,
     pub session: u64,
     pub sequence: u64,
     pub timestamp_ns: u64,
-    /// Version 2 only.
-    pub echo: Option<u64>,
+    pub echo: u64,
     pub flags: u32,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
@@ -121,23 +96,18 @@ fn f64_at(b: &[u8], at: usize) -> f64 {
 }
 
 impl Datagram {
-    /// Parse a well-formed datagram of version 1 or 2 (panics otherwise: the tests only read
+    /// Parse a well-formed datagram of protocol version 2 (panics otherwise: the tests only read
     /// what a node sent).
     pub fn parse(b: &[u8]) -> Datagram {
         assert_eq!(&b[..4], b"TLOP", "not a datagram: {b:02x?}");
-        let version = u16::from_le_bytes([b[4], b[5]]);
-        let (echo, flags_at) = match version {
-            1 => (None, 32),
-            2 => (Some(u64_at(b, 32)), 40),
-            v => panic!("protocol version {v}"),
-        };
+        assert_eq!(u16::from_le_bytes([b[4], b[5]]), 2, "protocol version 2");
+        let (echo, flags_at) = (u64_at(b, 32), 40);
         let flags = u32::from_le_bytes(b[flags_at..flags_at + 4].try_into().expect("4 bytes"));
         let n = b[7] as usize;
         let at = flags_at + 4;
         let tagged = flags & 1 != 0;
         assert_eq!(b.len(), at + 16 * n + if tagged { 16 } else { 0 }, "length of {b:02x?}");
         Datagram {
-            version,
             kind: b[6],
             session: u64_at(b, 8),
             sequence: u64_at(b, 16),
@@ -150,19 +120,15 @@ impl Datagram {
         }
     }
 
-    /// The bytes, in the datagram's version; tagged under `key` when `tagged` (a key is then
-    /// required).
+    /// The bytes; tagged under `key` when `tagged` (a key is then required).
     pub fn to_bytes(&self, key: Option<[u8; 32]>) -> Vec<u8> {
         let mut b = Vec::with_capacity(128);
         b.extend_from_slice(b"TLOP");
-        b.extend_from_slice(&self.version.to_le_bytes());
+        b.extend_from_slice(&2u16.to_le_bytes());
         b.push(self.kind);
         b.push(self.q.len() as u8);
-        for v in [self.session, self.sequence, self.timestamp_ns] {
+        for v in [self.session, self.sequence, self.timestamp_ns, self.echo] {
             b.extend_from_slice(&v.to_le_bytes());
-        }
-        if self.version >= 2 {
-            b.extend_from_slice(&self.echo.unwrap_or(0).to_le_bytes());
         }
         b.extend_from_slice(&self.flags.to_le_bytes());
         for x in self.q.iter().chain(&self.qd) {

@@ -22,7 +22,7 @@ use super::{simulate_at, NodeSummary, ProxySummary, Samples};
 /// CI run missed 57 of 5 000 on the slave). 5 % allows 500 ms of stalls. The datagrams a stall
 /// holds are released late by as much, so the applied delay is held to 1 ms at the median and to
 /// 10 ms on all but 5 % of the datagrams (`packets.csv`): a run here had a 160 ms stall and an
-/// applied-delay p99 of 142 ms. A proxy that loses the delay is off on most of them (finding 3:
+/// applied-delay p99 of 142 ms. A proxy that loses the delay is off on most of them (forged timestamps:
 /// every row after the attack, by up to 598 ms).
 pub fn assert_networked_run(scenario: &Path, out: &Path, duration: f64, rate_hz: f64) -> String {
     let ms = NodeSummary::of_run(&out.join("master"));

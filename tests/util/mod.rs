@@ -11,7 +11,7 @@ pub mod proc;
 pub mod samples;
 pub mod summary;
 
-// The proxy's attack and two-host tests (issue 8).
+// The proxy's attack and two-host tests.
 pub mod figures;
 pub mod launch;
 pub mod netns;

@@ -1,4 +1,4 @@
-//! The proxy's refusal counters (issue 8), read from its `summary.json` by key path. Apart from
+//! The proxy's refusal counters, read from its `summary.json` by key path. Apart from
 //! [`super::summary`] so that the proxy tests do not depend on how that module reads the rest;
 //! a missing key (a proxy that does not count refusals) fails naming the file and the key.
 

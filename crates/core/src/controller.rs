@@ -62,6 +62,16 @@ impl<const N: usize> Command<N> {
     }
 }
 
+/// The actuator stage for a physical desired torque `tau_des` (Nm), shared by every controller
+/// that computes one (P+d, wave variables, the watchdog's safe state): `taubar = tau_des / tau_M`,
+/// `tau = clip(P(taubar))`. Scaled so that `dtau / dtau_des = 1` at 0, so gains on `tau_des` are
+/// physical for small torques (docs/CONTROLLERS.md section 0).
+#[inline]
+pub fn actuate<const N: usize>(tau_des: &Vector<N>, tau_max: f64) -> Command<N> {
+    let taubar = tau_des / tau_max;
+    Command::torque(taubar, saturation::smooth_vec(&taubar, tau_max))
+}
+
 /// Most values a controller can add to the recorded columns ([`Diagnostics::columns`]).
 pub const CONTROLLER_COLUMNS: usize = 4;
 

@@ -1,7 +1,7 @@
 //! Gain checks: Theorem 4.1's conditions (20) with the feasible interval of `theta`, the design
 //! rule of [34], P+d's delay-dependent condition (PD-2) with its discrete-time margin, and the
-//! wave scheme's passivity report (CONTROLLERS.md 1.4, 2.8). Reports carry every number so a user
-//! can see why a check fails; the P+d and wave reports render (`Display`) as CONTROLLERS.md shows.
+//! wave scheme's passivity report (docs/CONTROLLERS.md 1.4, 2.8). Reports carry every number so a user
+//! can see why a check fails; the P+d and wave reports render (`Display`) as docs/CONTROLLERS.md shows.
 
 use crate::controller::{BaselineGains, PaperGains};
 use crate::delay::DelayProfile;
@@ -111,10 +111,10 @@ pub fn check_baseline(
 }
 
 // ---------------------------------------------------------------------------------------------
-// P+d and wave variables (CONTROLLERS.md sections 1.2, 1.4, 2.8)
+// P+d and wave variables (docs/CONTROLLERS.md sections 1.2, 1.4, 2.8)
 // ---------------------------------------------------------------------------------------------
 
-/// The effective delay bound of CONTROLLERS.md section 0: `Tbar = *T + 2 dt` (the sample in use
+/// The effective delay bound of docs/CONTROLLERS.md section 0: `Tbar = *T + 2 dt` (the sample in use
 /// is up to one tick older than `T(t)`, and the torque is held one more tick).
 pub fn effective_delay_bound(max_delay: f64, dt: f64) -> f64 {
     max_delay + 2.0 * dt
@@ -234,7 +234,7 @@ pub struct PdJoint {
     /// `lhs / (K_m K_s (Tbar_m^2 + Tbar_s^2))`: the form sometimes quoted, unconfirmed and weaker,
     /// printed for cross-reference only.
     pub alt_margin: f64,
-    /// The alphas of CONTROLLERS.md 1.2: `alpha_m = Tbar_s sqrt(a/b)`, `alpha_s = Tbar_m sqrt(b/a)`,
+    /// The alphas of docs/CONTROLLERS.md 1.2: `alpha_m = Tbar_s sqrt(a/b)`, `alpha_s = Tbar_m sqrt(b/a)`,
     /// `a = B_m/K_m`, `b = B_s/K_s`.
     pub alpha_m: f64,
     pub alpha_s: f64,
@@ -282,7 +282,7 @@ impl PdJoint {
     }
 }
 
-/// The P+d check (CONTROLLERS.md 1.2, 1.4): (PD-2) per joint with the effective delay bounds,
+/// The P+d check (docs/CONTROLLERS.md 1.2, 1.4): (PD-2) per joint with the effective delay bounds,
 /// one ratio `K_m / K_s` on all joints, positive gains, and the discrete-time damping margin.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PdReport {
@@ -318,7 +318,7 @@ impl PdReport {
     }
 }
 
-/// Check P+d's gains (CONTROLLERS.md 1.2): per joint
+/// Check P+d's gains (docs/CONTROLLERS.md 1.2): per joint
 /// `4 B_m B_s > K_m K_s (Tbar_m + Tbar_s)^2` (PD-2) with `Tbar = *T + 2 dt`, `K_m = c K_s`,
 /// `K, B > 0`, and `dt B / lambda_min(M) < 2` per side. The delays' rate bound is not used.
 pub fn check_pd<const N: usize>(
@@ -420,7 +420,7 @@ fn ok(b: bool) -> &'static str {
     }
 }
 
-/// The text of CONTROLLERS.md 1.4.
+/// The text of docs/CONTROLLERS.md 1.4.
 impl std::fmt::Display for PdReport {
     fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(out, "controller pd: P+d (Nuno et al. IJRR 2009; Automatica 2011). Condition (PD-2) reconstructed.")?;
@@ -505,7 +505,7 @@ impl std::fmt::Display for PdReport {
     }
 }
 
-/// How far the wave channel's passivity goes (CONTROLLERS.md 2.7).
+/// How far the wave channel's passivity goes (docs/CONTROLLERS.md 2.7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChannelPassivity {
     /// The energy guard is on: passive at every tick for any profile, reordering and loss.
@@ -517,7 +517,7 @@ pub enum ChannelPassivity {
     NotPassive,
 }
 
-/// The wave-variable check (CONTROLLERS.md 2.8). No delay-dependent gain condition exists; the
+/// The wave-variable check (docs/CONTROLLERS.md 2.8). No delay-dependent gain condition exists; the
 /// report states what the passivity argument covers, the virtual tool, and the discrete margins.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WaveReport {
@@ -650,7 +650,7 @@ fn discrete_note(x: f64) -> &'static str {
     }
 }
 
-/// The text of CONTROLLERS.md 2.8.
+/// The text of docs/CONTROLLERS.md 2.8.
 impl std::fmt::Display for WaveReport {
     fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let g = &self.gains;

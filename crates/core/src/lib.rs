@@ -38,3 +38,11 @@ pub use robot::{Phantom, Robot};
 pub use sensor::{Sensor, SensorConfig};
 pub use side::{Drive, JointSample, Remote, Side, SideName, Step, TickRecord};
 pub use wave::{DelayGain, WaveChannel, WaveController, WaveGains, WaveLink, WaveReceiver};
+
+// The tests of the public API (`tests/`) are compiled into this crate's one test binary, and use
+// the crate by its name, as a user would.
+#[cfg(test)]
+extern crate self as teleop_core;
+#[cfg(test)]
+#[path = "../tests/mod.rs"]
+mod api_tests;

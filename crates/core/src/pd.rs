@@ -1,9 +1,9 @@
 //! P+d: proportional plus damping injection with gravity compensation (Nuno, Basanez, Ortega,
-//! Spong; CONTROLLERS.md section 1). No internal state: `update` and `reset` do nothing.
+//! Spong; docs/CONTROLLERS.md section 1). No internal state: `update` and `reset` do nothing.
 //!
 //! ```text
 //! tau_des = ghat(q) - K (q - q_l(t - T_l(t))) - B qdot        (per joint, K, B diagonal)
-//! taubar  = tau_des / tau_M,   tau = clip(P(taubar))           (CONTROLLERS.md section 0)
+//! taubar  = tau_des / tau_M,   tau = clip(P(taubar))           (docs/CONTROLLERS.md section 0)
 //! ```
 //!
 //! Its delay-dependent gain condition (PD-2) is checked by [`crate::gains::check_pd`].
@@ -11,7 +11,7 @@
 use crate::controller::{Command, Controller, Diagnostics, Observation};
 use crate::math::Vector;
 use crate::robot::Robot;
-use crate::saturation::actuate;
+use crate::controller::actuate;
 
 /// Gains of P+d for one side, per joint: `K` (Nm/rad) and the damping `B` (Nm s/rad).
 ///
@@ -29,10 +29,10 @@ impl<const N: usize> PdGains<N> {
         PdGains { k: [k; N], b: [b; N] }
     }
 
-    /// CONTROLLERS.md 1.5, master: `K = 0.7` Nm/rad, `B = 0.5` Nm s/rad (the hand's inertia
+    /// docs/CONTROLLERS.md 1.5, master: `K = 0.7` Nm/rad, `B = 0.5` Nm s/rad (the hand's inertia
     /// allows the heavier damping).
     pub const MASTER: Self = Self::uniform(0.7, 0.5);
-    /// CONTROLLERS.md 1.5, slave: `K = 0.7` Nm/rad, `B = 0.3` Nm s/rad.
+    /// docs/CONTROLLERS.md 1.5, slave: `K = 0.7` Nm/rad, `B = 0.3` Nm s/rad.
     pub const SLAVE: Self = Self::uniform(0.7, 0.3);
 }
 

@@ -1,6 +1,5 @@
 //! Actuator saturation (MODEL.md section 3, the paper's (4)-(9)).
 
-use crate::controller::Command;
 use crate::math::{sgn, Vector};
 
 /// The paper's smooth saturating function (5): `P(x) = tau_M (1 - exp(-|x|)) sgn(x)`.
@@ -33,16 +32,6 @@ pub fn smooth_vec<const N: usize>(taubar: &Vector<N>, tau_max: f64) -> Vector<N>
 #[inline]
 pub fn clip_vec<const N: usize>(tau: &Vector<N>, tau_max: f64) -> Vector<N> {
     tau.map(|x| clip(x, tau_max))
-}
-
-/// The actuator stage for a physical desired torque `tau_des` (Nm), shared by every controller
-/// that computes one (P+d, wave variables, the watchdog's safe state): `taubar = tau_des / tau_M`,
-/// `tau = clip(P(taubar))`. Scaled so that `dtau / dtau_des = 1` at 0, so gains on `tau_des` are
-/// physical for small torques (docs/CONTROLLERS.md section 0).
-#[inline]
-pub fn actuate<const N: usize>(tau_des: &Vector<N>, tau_max: f64) -> Command<N> {
-    let taubar = tau_des / tau_max;
-    Command::torque(taubar, smooth_vec(&taubar, tau_max))
 }
 
 /// The mean-value point of (9): the `c in [0, |x|]` with `P(x) = tau_M exp(-c) x`,

@@ -4,6 +4,7 @@
 //! between them.
 
 use crate::controller::{AnyController, Command, Controller, Diagnostics, Observation};
+pub use crate::exchange::JointSample;
 use crate::exchange::{Channel, ChannelEnergy, ExchangeKind};
 use crate::math::Vector;
 use crate::plant::{Plant, PlantError, PlantState};
@@ -34,20 +35,6 @@ impl SideName {
             SideName::Master => SideName::Slave,
             SideName::Slave => SideName::Master,
         }
-    }
-}
-
-/// A joint state as sent to the other side. For wave controllers `qd` carries the wave (the
-/// datagram's second field), not a velocity.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointSample<const N: usize> {
-    pub q: Vector<N>,
-    pub qd: Vector<N>,
-}
-
-impl<const N: usize> JointSample<N> {
-    pub fn of(state: &PlantState<N>) -> Self {
-        JointSample { q: state.q, qd: state.qd }
     }
 }
 

@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 use teleop_core::controller::{switching, Observation};
-use teleop_core::saturation::actuate;
+use teleop_core::controller::actuate;
 use teleop_core::gains::{check_baseline, check_paper, SideConditions};
 use teleop_core::math::Vector;
 use teleop_core::plant::{Exogenous, Friction, PlantConfig};

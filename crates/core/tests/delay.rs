@@ -336,7 +336,7 @@ fn constant_delays_use_exactly_the_sample_of_the_rule() {
 #[test]
 fn floating_point_comparison_misses_whole_tick_delays() {
     // Why the rule is on integers: `k dt - 0.3 >= (k - 150) dt` fails in floating point on a
-    // good share of ticks (the issue measured 22 % at 0.3 s); on nanoseconds it never does.
+    // good share of ticks (22 % of them at 0.3 s, measured when the rule was in floating point); on nanoseconds it never does.
     let dt = 0.002;
     let (mut float_misses, mut ns_misses) = (0, 0);
     for k in 150..10_150u64 {

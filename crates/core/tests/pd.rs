@@ -1,6 +1,6 @@
-//! P+d (CONTROLLERS.md section 1): the unit tests of 1.6 and the gain check of 1.2/1.4.
+//! P+d (docs/CONTROLLERS.md section 1): the unit tests of 1.6 and the gain check of 1.2/1.4.
 
-mod common;
+use super::common;
 
 use common::*;
 use proptest::prelude::*;
@@ -14,7 +14,7 @@ fn pd(gains: PdGains<3>, robot: Phantom) -> AnyController<3, Phantom> {
     AnyController::Pd(PdController::new(gains, TAU_M, robot))
 }
 
-/// The Lyapunov-Krasovskii function's delay-free part of CONTROLLERS.md 1.2:
+/// The Lyapunov-Krasovskii function's delay-free part of docs/CONTROLLERS.md 1.2:
 /// `V = E_m / K_m + E_s / K_s + 1/2 |q_m - q_s|^2` (gravity-free robots).
 fn lyapunov(
     robot: &Phantom,
@@ -38,7 +38,7 @@ fn gravity_free_pair(slave_q0: Vector<3>, delay_m: DelayProfile, delay_s: DelayP
     )
 }
 
-/// CONTROLLERS.md 1.6 test 1.
+/// docs/CONTROLLERS.md 1.6 test 1.
 #[test]
 fn pd_zero_delay_converges() {
     let robot = phantom_with_gravity(0.0);
@@ -71,7 +71,7 @@ fn pd_zero_delay_converges() {
     assert!(worst_rise <= 1e-3, "V rose by {worst_rise:e} V(0) in a tick");
 }
 
-/// CONTROLLERS.md 1.6 test 2.
+/// docs/CONTROLLERS.md 1.6 test 2.
 #[test]
 fn pd_constant_delay_converges() {
     let mut lp = gravity_free_pair(
@@ -92,7 +92,7 @@ fn pd_constant_delay_converges() {
 
 const INERTIA: InertiaBound = InertiaBound { lambda_min: 1.0e-3, with_hand: false };
 
-/// CONTROLLERS.md 1.6 test 3, the boundary of (PD-2).
+/// docs/CONTROLLERS.md 1.6 test 3, the boundary of (PD-2).
 #[test]
 fn pd_condition_boundary() {
     let (dm, ds) = (DelayProfile::Constant { delay_s: 0.6 }, DelayProfile::Constant { delay_s: 0.4 });
@@ -118,7 +118,7 @@ fn pd_condition_boundary() {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 
-    /// (PD-1) with the alphas of CONTROLLERS.md 1.2 holds iff (PD-2) holds.
+    /// (PD-1) with the alphas of docs/CONTROLLERS.md 1.2 holds iff (PD-2) holds.
     #[test]
     fn pd1_with_alphas_iff_pd2(
         k_m in 0.01f64..5.0, k_s in 0.01f64..5.0, b_m in 0.01f64..3.0, b_s in 0.01f64..3.0,
@@ -134,7 +134,7 @@ proptest! {
         prop_assert_eq!(j.pd1_holds, j.holds, "margin {}: PD-1 {:?} {:?}", j.margin, j.pd1_master, j.pd1_slave);
     }
 
-    /// CONTROLLERS.md 1.6 test 4: `tau = clip(P((ghat - K e - B qdot) / tau_M))` exactly,
+    /// docs/CONTROLLERS.md 1.6 test 4: `tau = clip(P((ghat - K e - B qdot) / tau_M))` exactly,
     /// `|tau| <= tau_M`, and for `|tau_des| <= 0.01` `|tau - tau_des| <= tau_des^2 / (2 tau_M)`.
     #[test]
     fn pd_command_formula(
@@ -172,7 +172,7 @@ proptest! {
     }
 }
 
-/// CONTROLLERS.md 1.6 test 5: nominal gravity through `P`, remote sample fixed at the start.
+/// docs/CONTROLLERS.md 1.6 test 5: nominal gravity through `P`, remote sample fixed at the start.
 #[test]
 fn pd_gravity_hold() {
     let robot = Phantom::default();
@@ -197,7 +197,7 @@ fn pd_gravity_hold() {
     }
 }
 
-/// CONTROLLERS.md 1.4 with the defaults and the paper's delays.
+/// docs/CONTROLLERS.md 1.4 with the defaults and the paper's delays.
 #[test]
 fn pd_report_defaults() {
     let robot = Phantom::default();

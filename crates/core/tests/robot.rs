@@ -2,7 +2,7 @@
 //! (bounded, symmetric inertia), Property 2.2 (`Mdot - 2C` skew), the corrected `C32`/`C23`,
 //! `g = dV/dq`, `J = dh/dq`, `Jdot qdot`, and the same generic checks for the planar arm.
 
-mod common;
+use super::common;
 
 use common::*;
 use proptest::prelude::*;

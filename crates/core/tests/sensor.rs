@@ -194,7 +194,7 @@ fn a_stopped_filter_reaches_zero_without_subnormals() {
     assert_eq!((s.qd()[0], s.qdd()[0]), (0.0, 0.0));
 }
 
-mod common;
+use super::common;
 
 use teleop_core::{AnyController, JointSample, PaperController, PaperGains, Phantom};
 

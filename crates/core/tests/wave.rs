@@ -1,7 +1,7 @@
-//! Wave variables (CONTROLLERS.md section 2): the unit tests of 2.10 that live in the core, the
+//! Wave variables (docs/CONTROLLERS.md section 2): the unit tests of 2.10 that live in the core, the
 //! energy guard's property, the rate gain, and the check of 2.8.
 
-mod common;
+use super::common;
 
 use common::*;
 use proptest::prelude::*;
@@ -69,7 +69,7 @@ fn jumpy_trace() -> DelayProfile {
     )
 }
 
-/// `0.6 sin^2 1.6t` (max rate 0.96) and `0.4 cos^2 3t` (1.2): CONTROLLERS.md 2.3's fast pair.
+/// `0.6 sin^2 1.6t` (max rate 0.96) and `0.4 cos^2 3t` (1.2): docs/CONTROLLERS.md 2.3's fast pair.
 const FAST_M: DelayProfile = DelayProfile::SinSquared { amplitude_s: 0.6, omega_rad_s: 1.6 };
 const FAST_S: DelayProfile = DelayProfile::CosSquared { amplitude_s: 0.4, omega_rad_s: 3.0 };
 
@@ -195,9 +195,9 @@ fn wave_channel_energy() {
     let ticks = 10_000;
     // Constant delays, f = 1: the balance is the energy of the samples not yet passed, when every
     // sample is used exactly once. That holds for delays off the tick grid and for 0; for whole
-    // tick counts (0.6 s = 300 ticks, 0.3 s) the floating-point comparison `t_send <= t - T` of
-    // `DelayLine::lookup` sometimes takes the older sample (reuse, then skip), which issue 9 item
-    // 5 fixes in `delay.rs`: measured and printed here, asserted only with the guard on.
+    // tick counts (0.6 s = 300 ticks, 0.3 s) too, now that `DelayLine::lookup` compares integer
+    // nanoseconds (a floating-point `t_send <= t - T` once took the older sample there: reuse,
+    // then skip): measured and printed here, asserted only with the guard on.
     for d in [0.601, 0.3011, 0.0, 0.6, 0.3] {
         let on_grid = d > 0.0 && ((d / DT) - (d / DT).round()).abs() < 1e-9;
         for guard in [false, true] {

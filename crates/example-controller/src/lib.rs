@@ -20,7 +20,7 @@
 use serde::Deserialize;
 use teleop_core::controller::{AnyController, Command, Controller, Diagnostics, Observation};
 use teleop_core::gains::GainReport;
-use teleop_core::saturation::actuate;
+use teleop_core::controller::actuate;
 use teleop_core::{Robot, Vector};
 use teleop_scenario::{CheckContext, ConfigError, ControllerColumn, ControllerDef, Registry, RobotKind, SideContext, Table};
 

@@ -728,7 +728,7 @@ mod tests {
         rejects(endpoint(None, None), peer(), &own, Reject::Kind);
     }
 
-    /// CONTROLLERS.md 2.10-5 (node part): a state-controller node refuses the wave kinds, a wave
+    /// docs/CONTROLLERS.md 2.10-5 (node part): a state-controller node refuses the wave kinds, a wave
     /// node the state kinds (`kind`), and a wave node takes its peer's wave, whose second field
     /// becomes the remote sample's `qd` as it is (and is reported with its sequence).
     #[test]
@@ -1212,7 +1212,7 @@ mod tests {
 
     #[test]
     fn one_absurd_value_is_refused_and_the_stream_goes_on() {
-        // Finding 2: live session, next sequence, valid tag, q = 1e300.
+        // Absurd values: live session, next sequence, valid tag, q = 1e300.
         let k = key();
         let mut e = endpoint(Some(k.clone()), None);
         for s in 0..10 {

@@ -23,7 +23,7 @@
 
 use std::net::SocketAddr;
 
-use teleop_core::saturation::actuate;
+use teleop_core::controller::actuate;
 use teleop_core::{Accumulator, Drive, ExchangeKind, Remote, Side, SideName, TorqueStats, Vector};
 use teleop_record::{Columns, Row};
 use teleop_rt::{Histogram, TickSlot};

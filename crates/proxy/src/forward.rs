@@ -353,26 +353,62 @@ pub struct PacketLog {
     pub profile_delay_ns: u64,
 }
 
-impl PacketLog {
-    /// The header line of `packets.csv`.
-    pub const CSV_HEADER: &'static str = "direction,seq,arrival_s,t_send_s,scheduled_release_s,actual_release_s,applied_delay_s,profile_delay_s,release_error_us";
+/// How a column of `packets.csv` is read from a [`PacketLog`] and written.
+#[derive(Debug, Clone, Copy)]
+pub enum PacketValue {
+    /// The direction's name (`m2s`, `s2m`): the recording's channel.
+    Direction,
+    /// The datagram's sequence (`-1` for an unparsed header).
+    Sequence,
+    /// A time on the session clock, from ns, written in seconds with 9 decimals.
+    Seconds(fn(&PacketLog) -> u64),
+    /// A duration in microseconds, from ns, written with 3 decimals.
+    Micros(fn(&PacketLog) -> u64),
+}
 
-    /// Write this entry as one line of `packets.csv` (an unparsed header's sequence as `-1`).
+/// One column of `packets.csv`: name, unit, what it is, and its value.
+#[derive(Debug, Clone, Copy)]
+pub struct PacketColumn {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub about: &'static str,
+    pub value: PacketValue,
+}
+
+/// The proxy's columns, declared once: `packets.csv`'s header and lines and the recording's
+/// channels and messages (`crate::recording`) are made from this table.
+pub const PACKET_COLUMNS: [PacketColumn; 9] = [
+    PacketColumn { name: "direction", unit: "", about: "m2s or s2m", value: PacketValue::Direction },
+    PacketColumn { name: "seq", unit: "1", about: "the datagram's sequence (-1: header not parsed)", value: PacketValue::Sequence },
+    PacketColumn { name: "arrival_s", unit: "s", about: "when it reached the proxy", value: PacketValue::Seconds(|e| e.arrival_ns) },
+    PacketColumn { name: "t_send_s", unit: "s", about: "its send time, mapped onto the proxy's clock", value: PacketValue::Seconds(|e| e.t_send_ns) },
+    PacketColumn { name: "scheduled_release_s", unit: "s", about: "the release rule's instant", value: PacketValue::Seconds(|e| e.scheduled_ns) },
+    PacketColumn { name: "actual_release_s", unit: "s", about: "when it was sent on", value: PacketValue::Seconds(|e| e.actual_ns) },
+    PacketColumn { name: "applied_delay_s", unit: "s", about: "actual - t_send", value: PacketValue::Seconds(|e| e.actual_ns.saturating_sub(e.t_send_ns)) },
+    PacketColumn { name: "profile_delay_s", unit: "s", about: "T(actual), the profile's delay", value: PacketValue::Seconds(|e| e.profile_delay_ns) },
+    PacketColumn { name: "release_error_us", unit: "us", about: "actual - scheduled", value: PacketValue::Micros(|e| e.actual_ns.saturating_sub(e.scheduled_ns)) },
+];
+
+impl PacketLog {
+    /// The header line of `packets.csv` ([`PACKET_COLUMNS`]).
+    pub fn csv_header() -> String {
+        PACKET_COLUMNS.iter().map(|c| c.name).collect::<Vec<_>>().join(",")
+    }
+
+    /// Write this entry as one line of `packets.csv` ([`PACKET_COLUMNS`]).
     pub fn write_csv_line(&self, w: &mut impl Write) -> std::io::Result<()> {
-        let s = |ns: u64| ns as f64 * 1e-9;
-        writeln!(
-            w,
-            "{},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.3}",
-            self.direction.as_str(),
-            self.seq as i64,
-            s(self.arrival_ns),
-            s(self.t_send_ns),
-            s(self.scheduled_ns),
-            s(self.actual_ns),
-            s(self.actual_ns.saturating_sub(self.t_send_ns)),
-            s(self.profile_delay_ns),
-            self.actual_ns.saturating_sub(self.scheduled_ns) as f64 / 1000.0
-        )
+        for (i, c) in PACKET_COLUMNS.iter().enumerate() {
+            if i > 0 {
+                w.write_all(b",")?;
+            }
+            match c.value {
+                PacketValue::Direction => w.write_all(self.direction.as_str().as_bytes())?,
+                PacketValue::Sequence => write!(w, "{}", self.seq as i64)?,
+                PacketValue::Seconds(f) => write!(w, "{:.9}", f(self) as f64 * 1e-9)?,
+                PacketValue::Micros(f) => write!(w, "{:.3}", f(self) as f64 / 1000.0)?,
+            }
+        }
+        w.write_all(b"\n")
     }
 }
 

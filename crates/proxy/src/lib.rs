@@ -427,7 +427,7 @@ fn write_log(
 ) -> std::io::Result<(u64, Option<teleop_record::mcap::Recorder>)> {
     let mut msg = teleop_record::mcap::JsonMessage::new();
     let mut w = std::io::BufWriter::with_capacity(1 << 16, std::fs::File::create(path)?);
-    writeln!(w, "{}", PacketLog::CSV_HEADER)?;
+    writeln!(w, "{}", PacketLog::csv_header())?;
     let mut n = 0u64;
     for e in rx.iter() {
         e.write_csv_line(&mut w)?;
@@ -439,3 +439,11 @@ fn write_log(
     w.flush()?;
     Ok((n, recorder))
 }
+
+// The allocation test drives the public API with a counting allocator; compiled into this
+// crate's one test binary.
+#[cfg(test)]
+extern crate self as teleop_proxy;
+#[cfg(test)]
+#[path = "../tests/forward_allocations.rs"]
+mod forward_allocations;

@@ -10,42 +10,51 @@
 use serde_json::json;
 use teleop_record::mcap::{ChannelDef, JsonMessage, Recorder};
 
-use crate::forward::{Direction, PacketLog};
+use crate::forward::{Direction, PacketLog, PacketValue, PACKET_COLUMNS};
 
 /// The live view gets every this-many-th datagram of a direction (500 Hz nodes: 100 Hz).
 pub const LIVE_EVERY: u32 = 5;
 
-/// The proxy's channels, indexed by [`Direction`] (`MasterToSlave` first).
+/// The proxy's channels, indexed by [`Direction`] (`MasterToSlave` first): every column of
+/// [`PACKET_COLUMNS`] but the direction, after `t` (the release instant, s).
 pub fn channels() -> Vec<ChannelDef> {
-    let number = json!({ "type": "number" });
+    let mut props = serde_json::Map::new();
+    props.insert("t".into(), json!({ "type": "number" }));
+    for c in &PACKET_COLUMNS {
+        let kind = match c.value {
+            PacketValue::Direction => continue,
+            PacketValue::Sequence => "integer",
+            PacketValue::Seconds(_) | PacketValue::Micros(_) => "number",
+        };
+        props.insert(c.name.into(), json!({ "type": kind }));
+    }
     Direction::BOTH
         .iter()
         .map(|d| {
-            let props = json!({
-                "t": number, "seq": { "type": "integer" }, "arrival_s": number, "t_send_s": number,
-                "scheduled_release_s": number, "actual_release_s": number, "applied_delay_s": number,
-                "profile_delay_s": number, "release_error_us": number,
-            });
-            let mut c =
-                ChannelDef::object(&format!("/proxy/{}", d.as_str()), "teleop.ProxyDatagram", props, LIVE_EVERY);
+            let topic = format!("/proxy/{}", d.as_str());
+            let mut c = ChannelDef::object(&topic, "teleop.ProxyDatagram", props.clone().into(), LIVE_EVERY);
             c.metadata.insert(teleop_record::mcap::PER_KEY.into(), "datagram".into());
             c
         })
         .collect()
 }
 
-/// Record one released datagram.
+/// Record one released datagram on its direction's channel.
 pub fn log(rec: &mut Recorder, msg: &mut JsonMessage, e: &PacketLog) {
-    let s = |ns: u64| ns as f64 * 1e-9;
-    msg.begin()
-        .number("t", s(e.actual_ns))
-        .integer("seq", e.seq as i64)
-        .number("arrival_s", s(e.arrival_ns))
-        .number("t_send_s", s(e.t_send_ns))
-        .number("scheduled_release_s", s(e.scheduled_ns))
-        .number("actual_release_s", s(e.actual_ns))
-        .number("applied_delay_s", s(e.actual_ns.saturating_sub(e.t_send_ns)))
-        .number("profile_delay_s", s(e.profile_delay_ns))
-        .number("release_error_us", e.actual_ns.saturating_sub(e.scheduled_ns) as f64 / 1000.0);
+    msg.begin().number("t", e.actual_ns as f64 * 1e-9);
+    for c in &PACKET_COLUMNS {
+        match c.value {
+            PacketValue::Direction => {}
+            PacketValue::Sequence => {
+                msg.integer(c.name, e.seq as i64);
+            }
+            PacketValue::Seconds(f) => {
+                msg.number(c.name, f(e) as f64 * 1e-9);
+            }
+            PacketValue::Micros(f) => {
+                msg.number(c.name, f(e) as f64 / 1000.0);
+            }
+        }
+    }
     rec.log(e.direction as usize, e.actual_ns, msg.end());
 }

@@ -45,8 +45,8 @@
 //! 4. **Older than any network holds**: `s > offset + MAX_AGE`: the datagram would have spent
 //!    more than [`MAX_AGE_NS`] (1 s) between sender and proxy (a zero or a backward timestamp).
 //!
-//! Rules 1-3 catch timestamps from the future (huge ones: the attack of issue 8, finding 3, set
-//! `t_send` to 0 and the delay vanished); rule 4 catches those from the past, which could not
+//! Rules 1-3 catch timestamps from the future (huge ones: the forged-timestamp attack on the
+//! keyless proxy set `t_send` to 0 and the delay vanished); rule 4 catches those from the past, which could not
 //! lower the minimum but would be released at once.
 //!
 //! Recovery: if a session has had no plausible datagram for [`RESYNC_NS`] (1 s), its next
@@ -326,7 +326,7 @@ mod tests {
         let arrival = ts + offset + 40_000;
         for bad in [
             u64::MAX,
-            ts + 5_650 * MS, // the 5.65 s of issue 8
+            ts + 5_650 * MS, // the forged lead of the measured attack, 5.65 s
             ts + 30 * MS,    // past the anchor's slack (20 ms + 1000 ppm of 4 s) and the jump bound
             ts + 4 * MS,     // past the jump bound: 2 ms + 1000 ppm of the 1 s since second 13's
             0,               // before the session's first (3 s)

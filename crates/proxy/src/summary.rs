@@ -296,7 +296,7 @@ mod tests {
         std::fs::write(&path, v.to_string()).expect("writes");
         let e = ProxySummary::read(&path).expect_err("version 2");
         assert!(matches!(e, SummaryError::Version { found: 2, .. }), "{e}");
-        assert!(e.to_string().starts_with(&format!("{}: summary schema version 2", path.display())), "{e}");
+        assert!(e.to_string().starts_with(&format!("{}: proxy summary schema version 2", path.display())), "{e}");
         std::fs::write(&path, "{\"role\": \"proxy\"}").expect("writes");
         assert!(matches!(ProxySummary::read(&path), Err(SummaryError::NoVersion { .. })));
         std::fs::write(&path, "{\"schema_version\": 1}").expect("writes");

@@ -483,7 +483,7 @@ fn plausibility_defaults_and_values() {
     let s = Scenario::load(&w.path).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.plausibility, PlausibilitySpec { joint_margin_rad: 0.2, max_speed_rad_s: 8.0 });
     // The echo loads again to the same bounds.
-    let again = Scenario::from_toml(&toml::to_string(&s.raw).expect("serializes"), &w.path).expect("loads");
+    let again = Scenario::from_document(&s.document, &w.path, &s.registry).expect("loads");
     assert_eq!(again.plausibility, s.plausibility);
 }
 
@@ -504,7 +504,47 @@ fn plausibility_bad_values() {
 fn unknown_controller() {
     let text = comparison_text();
     let bad = replace_once(&text, "controller = \"paper\"", "controller = \"pid\"");
-    expect_error(&bad, "controller", &["unknown variant `pid`", "`paper`", "`baseline`"]);
+    expect_error(&bad, "controller", &["unknown controller \"pid\"", "paper, baseline, pd, wave"]);
+}
+
+/// A scenario needs tables only for the controllers it runs: without `[paper]` and `[baseline]`
+/// it still loads when its `controller` is one it has; its default must be one it has.
+#[test]
+fn tables_only_for_the_controllers_a_scenario_runs() {
+    let text = comparison_text();
+    let cut = |text: &str, from: &str, to: &str| {
+        let (a, b) = (text.find(from).expect("from"), text.find(to).expect("to"));
+        format!("{}{}", &text[..a], &text[b..])
+    };
+    let pd_only = cut(&cut(&text, "# The paper's controller", "# P+d"), "# Wave variables", "# Link watchdog");
+    let pd_only = replace_once(&pd_only, "controller = \"paper\"", "controller = \"pd\"");
+    let w = write_scenario(&pd_only);
+    let s = Scenario::load(&w.path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.controller_names(), ["pd"]);
+    let e = s.require_controller("paper").expect_err("no [paper]");
+    assert!(e.reason.contains("no [paper] gains table") && e.reason.contains("gains for: pd"), "{e}");
+    let w = write_scenario(&replace_once(&pd_only, "controller = \"pd\"", "controller = \"wave\""));
+    let e = Scenario::load(&w.path).expect_err("its default has no table");
+    assert_eq!(e.field, "controller");
+    assert!(e.reason.contains("add [wave]"), "{e}");
+    // A table of no registered controller is an unknown field, with the tables that would do.
+    let w = write_scenario(&format!("{text}\n[pid]\nkp = 1.0\n"));
+    let e = Scenario::load(&w.path).expect_err("an unknown table");
+    assert!(e.reason.contains("unknown field `pid`") && e.reason.contains("paper, baseline, pd, wave"), "{e}");
+}
+
+/// A controller table's errors name the dotted field inside it and its line, as the schema's do.
+#[test]
+fn a_controller_tables_errors_name_the_field_and_line() {
+    let text = comparison_text();
+    let bad = replace_once(&text, "kp_nm = 0.12", "kp_nm = \"x\"");
+    let e = expect_error(&bad, "baseline.kp_nm", &["invalid type", "line "]);
+    let line = bad.lines().position(|l| l.starts_with("kp_nm = \"x\"")).expect("the line") + 1;
+    assert!(e.reason.contains(&format!("line {line},")), "{e}");
+    let bad = replace_once(&text, "lambda_per_rad = 5.0", "lambda_per_rad = 5.0\ngain = 1.0");
+    expect_error(&bad, "baseline.gain", &["unknown field `gain`"]);
+    let bad = replace_once(&text, "kp_nm = 0.12", "kp_nm = -0.12");
+    expect_error(&bad, "baseline.kp_nm", &["must be > 0"]);
 }
 
 #[test]

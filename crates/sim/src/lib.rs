@@ -420,3 +420,11 @@ mod tests {
         assert_eq!(r.rms_sync_error_rad, s.rms_sync_error_rad);
     }
 }
+
+// The tests of the public API (`tests/`) are compiled into this crate's one test binary, and use
+// the crate by its name, as a user would.
+#[cfg(test)]
+extern crate self as teleop_sim;
+#[cfg(test)]
+#[path = "../tests/mod.rs"]
+mod api_tests;

@@ -1,5 +1,5 @@
-//! The simulation's side of the controllers of issue 9: the wave scheme's look-up-then-send
-//! order (CONTROLLERS.md 2.6, 2.10-5), its energy accounts tick by tick, and P+d and wave on
+//! The simulation's side of P+d and wave variables: the wave scheme's look-up-then-send
+//! order (docs/CONTROLLERS.md 2.6, 2.10-5), its energy accounts tick by tick, and P+d and wave on
 //! every PHANToM scenario.
 
 use std::path::{Path, PathBuf};

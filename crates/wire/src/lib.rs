@@ -83,7 +83,7 @@ impl std::fmt::Debug for Key {
 
 /// Which side sent the datagram, and what its second field holds.
 ///
-/// The state kinds carry `(q, qdot)`; the wave kinds (wave-variable controllers, CONTROLLERS.md
+/// The state kinds carry `(q, qdot)`; the wave kinds (wave-variable controllers, docs/CONTROLLERS.md
 /// 2.5) carry `(q, w)`, `w` the outgoing wave in sqrt(W) per joint (`u_m` from the master, `v_s`
 /// from the slave), *not* a velocity. Same layout, length, checks and tag for all four.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -144,7 +144,7 @@ pub struct LoopTick<const N: usize> {
 /// Master and slave sides with a delay line per direction. State controllers push `(q, qdot)` at
 /// `t_k` before either looks up (MODEL.md 6.2); wave controllers look up first (samples of
 /// `t_{k-1}` or earlier), credit, tick, and push `(q_k, outgoing)` stamped `t_k` afterwards
-/// (CONTROLLERS.md 2.6).
+/// (docs/CONTROLLERS.md 2.6).
 #[derive(Debug, Clone)]
 pub struct Loop<const N: usize, R> {
     pub master: Side<N, R>,

@@ -7,7 +7,8 @@
 use std::net::SocketAddr;
 use std::path::Path;
 
-use teleop_core::saturation::{actuate, smooth};
+use teleop_core::controller::actuate;
+use teleop_core::saturation::smooth;
 use teleop_core::{Phantom, Vector};
 use teleop_rt::TickSlot;
 use teleop_scenario::{Scenario, Setup};

@@ -435,7 +435,7 @@ fn a_packet_log_line_keeps_the_csv_format() {
         "m2s,42,1.500000000,1.499950000,1.900000000,1.900012345,0.400062345,0.400000000,12.345\n\
          s2m,-1,1.500000000,1.499950000,1.900000000,1.900012345,0.400062345,0.400000000,12.345\n"
     );
-    assert_eq!(PacketLog::CSV_HEADER.split(',').count(), 9);
+    assert_eq!(PacketLog::csv_header().split(',').count(), 9);
 }
 
 fn release_at(release_ns: u64, seq: u64) -> Release {
@@ -591,7 +591,7 @@ fn drift_run(ppm: [i128; 2], duration_ns: u64) -> [DriftResult; 2] {
     out
 }
 
-/// Issue 8, item 3: two hosts whose clocks drift apart by +100 ppm (the master's runs fast) and
+/// Clock drift: two hosts whose clocks drift apart by +100 ppm (the master's runs fast) and
 /// -100 ppm (the slave's runs slow) for a simulated hour, 500 Hz each way, latency 50..500 us:
 /// the applied delay stays within 1 ms of T(t) at every datagram.
 ///
@@ -678,9 +678,9 @@ fn poison_run(imp: Impairments, poison: &[(u64, Direction, SocketAddr, Vec<u8>)]
     (out, f)
 }
 
-/// Issue 8, item 3 (finding 3): a burst of poisoned timestamps with the live session id, from
+/// Forged timestamps: a burst of poisoned timestamps with the live session id, from
 /// the nodes' own addresses (spoofed: the proxy has no key), changes no release. 1000 datagrams
-/// a direction over 10..12 s, huge (the 5.65 s of the issue, and far beyond), zero and backwards
+/// a direction over 10..12 s, huge (the 5.65 s of the measured attack, and far beyond), zero and backwards
 /// (by more than 1 s); and 1000 more from a stranger's address. The genuine datagrams' releases
 /// (instant, send time, order, copies) are identical to the run without them, impairments
 /// included: a refused datagram draws nothing from the impairment rule.
@@ -740,7 +740,7 @@ fn forged_sessions_leave_the_live_sessions_releases_alone() {
     assert_eq!(f.counts(M2S).implausible_timestamp, 0);
 }
 
-/// Issue 8, item 3 (finding 4): each direction takes datagrams only from its node. Anything
+/// Strangers at the proxy: each direction takes datagrams only from its node. Anything
 /// else is refused and counted, queues nothing, draws nothing and leaves the mapping alone.
 #[test]
 fn each_direction_takes_datagrams_only_from_its_node() {
@@ -780,7 +780,7 @@ fn each_direction_takes_datagrams_only_from_its_node() {
     assert_eq!((s.received, s.refused_source), (2, 1));
 }
 
-/// Issue 8, item 3: with a key the proxy forwards only what verifies under it, and what does not
+/// The keyed proxy: with a key the proxy forwards only what verifies under it, and what does not
 /// is refused before anything reads it (it reaches neither the mapping nor the impairment
 /// rule); without a key it forwards as before.
 #[test]
