@@ -379,7 +379,7 @@ fn report_shows_the_link_v2_counters_of_a_real_run() {
     std::fs::write(&path, v.to_string()).expect("write");
     let r = teleop(["report", &path_str(out)]);
     r.expect_code(0);
-    let note = format!("delay proxy: {}: summary schema version 99, this build reads 1", path.display());
+    let note = format!("delay proxy: {}: proxy summary schema version 99, this build reads 1", path.display());
     assert!(r.stdout.contains(&note), "no {note:?} in\n{}", r.stdout);
     assert_eq!(
         report_row(&r.stdout, "rejected: old_version"),

@@ -297,7 +297,7 @@ fn bad_sweeps_are_refused_with_axis_value_and_reason_before_anything_runs() {
         ),
         (
             "[[axis]]\npath = \"controller\"\nvalues = [\"paper\", \"pid\"]\n",
-            &["axis `controller`", "value \"pid\"", "unknown variant `pid`"][..],
+            &["axis `controller`", "value \"pid\"", "unknown controller \"pid\""][..],
         ),
         ("[[axis]]\npath = \"saturation.tau_max_nm\"\nvalues = [\"big\"]\n", &["value \"big\"", "expects a float"][..]),
         ("[[axis]]\npath = \"paper.master.k2\"\nfrom = 1\nto = 10\n", &["needs all of `from`, `to` and `steps`"][..]),

@@ -26,8 +26,35 @@ pub(crate) fn number(x: f64) -> String {
     }
 }
 
+/// Why a line cannot be split into fields ([`split`]). Each variant names the field concerned by
+/// its index (from 0); the `Display` text does not (the caller names the line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub(crate) enum CsvError {
+    /// A quoted field's closing quote is followed by something other than a comma or the end
+    /// of the line.
+    #[error("text after a closing quote")]
+    TextAfterClosingQuote {
+        /// The index of the field.
+        field: usize,
+        /// The character after the closing quote.
+        found: char,
+    },
+    /// A quote inside a field that did not start with one.
+    #[error("a quote inside an unquoted field")]
+    QuoteInUnquotedField {
+        /// The index of the field.
+        field: usize,
+    },
+    /// The line ends inside a quoted field.
+    #[error("an unterminated quoted field")]
+    UnterminatedQuotedField {
+        /// The index of the field.
+        field: usize,
+    },
+}
+
 /// Split one line (without its line break) into fields.
-pub(crate) fn split(line: &str) -> Result<Vec<String>, String> {
+pub(crate) fn split(line: &str) -> Result<Vec<String>, CsvError> {
     let mut out = Vec::new();
     let mut field = String::new();
     let mut chars = line.chars().peekable();
@@ -41,8 +68,8 @@ pub(crate) fn split(line: &str) -> Result<Vec<String>, String> {
                     field.push('"');
                 } else {
                     quoted = false;
-                    if !matches!(chars.peek(), None | Some(',')) {
-                        return Err("text after a closing quote".into());
+                    if let Some(&found) = chars.peek().filter(|&&c| c != ',') {
+                        return Err(CsvError::TextAfterClosingQuote { field: out.len(), found });
                     }
                 }
             } else {
@@ -57,13 +84,13 @@ pub(crate) fn split(line: &str) -> Result<Vec<String>, String> {
                 continue;
             }
             '"' if at_start => quoted = true,
-            '"' => return Err("a quote inside an unquoted field".into()),
+            '"' => return Err(CsvError::QuoteInUnquotedField { field: out.len() }),
             _ => field.push(c),
         }
         at_start = false;
     }
     if quoted {
-        return Err("an unterminated quoted field".into());
+        return Err(CsvError::UnterminatedQuotedField { field: out.len() });
     }
     out.push(field);
     Ok(out)
@@ -91,8 +118,13 @@ mod tests {
         let line = join(fields);
         assert_eq!(line, "a,\"b,c\",\"say \"\"hi\"\"\",,x");
         assert_eq!(split(&line).unwrap(), fields);
-        assert!(split("\"open").is_err());
-        assert!(split("a\"b").is_err());
+        assert_eq!(split("\"open"), Err(CsvError::UnterminatedQuotedField { field: 0 }));
+        assert_eq!(split("a,b\"c"), Err(CsvError::QuoteInUnquotedField { field: 1 }));
+        let e = split("a,\"b\"c").unwrap_err();
+        assert_eq!(e, CsvError::TextAfterClosingQuote { field: 1, found: 'c' });
+        assert_eq!(e.to_string(), "text after a closing quote");
+        assert_eq!(split("a\"b").unwrap_err().to_string(), "a quote inside an unquoted field");
+        assert_eq!(split("x,\"open").unwrap_err().to_string(), "an unterminated quoted field");
     }
 
     #[test]

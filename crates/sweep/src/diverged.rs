@@ -20,6 +20,24 @@ pub const DEFAULT_MAX_SYNC_ERROR_RAD: f64 = 1.0;
 /// Default bound on the share of ticks at the stops.
 pub const DEFAULT_AT_STOPS_FRACTION: f64 = 0.05;
 
+/// Why [`Thresholds`] are unusable ([`Thresholds::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ThresholdError {
+    /// `max_sync_error_rad` is not a finite number above 0.
+    #[error("max_sync_error_rad must be a number > 0 (got {got})")]
+    MaxSyncError {
+        /// The value given.
+        got: f64,
+    },
+    /// `at_stops_fraction` is outside `[0, 1)` (or NaN).
+    #[error("at_stops_fraction must be in [0, 1) (got {got})")]
+    AtStopsFraction {
+        /// The value given.
+        got: f64,
+    },
+}
+
 /// The thresholds of the rule (the sweep file's `[diverged]` table).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -36,12 +54,12 @@ impl Default for Thresholds {
 
 impl Thresholds {
     /// Why the thresholds are unusable, if they are.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), ThresholdError> {
         if !(self.max_sync_error_rad.is_finite() && self.max_sync_error_rad > 0.0) {
-            return Err(format!("max_sync_error_rad must be a number > 0 (got {})", self.max_sync_error_rad));
+            return Err(ThresholdError::MaxSyncError { got: self.max_sync_error_rad });
         }
         if !(0.0..1.0).contains(&self.at_stops_fraction) {
-            return Err(format!("at_stops_fraction must be in [0, 1) (got {})", self.at_stops_fraction));
+            return Err(ThresholdError::AtStopsFraction { got: self.at_stops_fraction });
         }
         Ok(())
     }
@@ -134,8 +152,16 @@ mod tests {
 
     #[test]
     fn thresholds_are_checked() {
-        assert!(Thresholds { max_sync_error_rad: 0.0, ..Default::default() }.check().is_err());
-        assert!(Thresholds { at_stops_fraction: 1.0, ..Default::default() }.check().is_err());
+        let e = Thresholds { max_sync_error_rad: 0.0, ..Default::default() }.check().unwrap_err();
+        assert_eq!(e, ThresholdError::MaxSyncError { got: 0.0 });
+        assert_eq!(e.to_string(), "max_sync_error_rad must be a number > 0 (got 0)");
+        let e = Thresholds { max_sync_error_rad: f64::INFINITY, ..Default::default() }.check();
+        assert!(matches!(e, Err(ThresholdError::MaxSyncError { got }) if got.is_infinite()), "{e:?}");
+        let e = Thresholds { at_stops_fraction: 1.0, ..Default::default() }.check().unwrap_err();
+        assert_eq!(e, ThresholdError::AtStopsFraction { got: 1.0 });
+        assert_eq!(e.to_string(), "at_stops_fraction must be in [0, 1) (got 1)");
+        let e = Thresholds { at_stops_fraction: f64::NAN, ..Default::default() }.check();
+        assert!(matches!(e, Err(ThresholdError::AtStopsFraction { got }) if got.is_nan()), "{e:?}");
         assert!(Thresholds::default().check().is_ok());
     }
 }

@@ -27,7 +27,8 @@ mod csv;
 
 use std::path::PathBuf;
 
-pub use diverged::Thresholds;
+pub use diverged::{ThresholdError, Thresholds};
+pub use path::PathError;
 pub use runner::{run, RunOptions, RunReport, Shard};
 pub use spec::Sweep;
 

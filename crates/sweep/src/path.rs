@@ -8,6 +8,87 @@ use std::fmt;
 
 use toml::{Table, Value};
 
+/// Why a dotted path cannot be parsed ([`FieldPath::parse`]) or a value cannot be set through it
+/// ([`FieldPath::set`]). The `Display` text is the reason alone, without the path or the value
+/// (the caller names those).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PathError {
+    /// A quote in the middle of a key (`a"b"`): a quote may only open a key and close it.
+    #[error("a quote may only surround a whole key")]
+    QuoteInsideKey,
+    /// An empty key between two dots or before a dot at the start (`a..b`, `.a`).
+    #[error("an empty key (two dots, or a dot at an end)")]
+    EmptyKey,
+    /// A character after the closing quote of a quoted key, before the next dot (`"a"b`).
+    #[error("text after a quoted key ({found:?})")]
+    TextAfterQuotedKey {
+        /// The first character after the closing quote.
+        found: char,
+    },
+    /// A quoted key that is never closed (`"open`).
+    #[error("an unterminated quote")]
+    UnterminatedQuote,
+    /// The path is the empty string.
+    #[error("an empty path")]
+    EmptyPath,
+    /// The path ends with a dot (`a.`).
+    #[error("a dot at the end")]
+    TrailingDot,
+    /// The base scenario has no field at `prefix`, the path up to and including the first
+    /// segment that does not exist.
+    #[error("the base scenario has no field `{prefix}`{}", if *.nested { " (the path must exist in the base file)" } else { "" })]
+    NoField {
+        /// The path up to the missing segment, dotted (`gains.k9`).
+        prefix: String,
+        /// True when the missing segment is not the first one (a table of the base file lacks
+        /// the key), false when the base file has no such top-level key.
+        nested: bool,
+    },
+    /// A segment that indexes an array is not a number.
+    #[error("`{array}` is an array: index it with a number, not `{segment}`")]
+    NotAnIndex {
+        /// The path of the array, dotted.
+        array: String,
+        /// The segment given as its index.
+        segment: String,
+    },
+    /// An array index beyond the array's end.
+    #[error("index {index} is out of range: `{array}` has {len} entries")]
+    IndexOutOfRange {
+        /// The path of the array, dotted.
+        array: String,
+        /// The index given (from 0).
+        index: usize,
+        /// The number of entries the array has.
+        len: usize,
+    },
+    /// The path goes on below a value that is neither a table nor an array.
+    #[error("`{prefix}` is a {kind}, not a table")]
+    NotATable {
+        /// The path of the value, dotted.
+        prefix: String,
+        /// Its TOML type (`string`, `integer`, `float`, ...).
+        kind: &'static str,
+    },
+    /// A float with a fractional part (or too large to be exact) for an integer field.
+    #[error("expects an integer, got {value}")]
+    NotAnInteger {
+        /// The float given.
+        value: f64,
+    },
+    /// The new value's type is not the base value's (and does not convert exactly).
+    #[error("expects {expected} like the base file's {base}, got {got}")]
+    TypeMismatch {
+        /// The base value's type, with its article (`a string`, `an integer`, ...).
+        expected: &'static str,
+        /// The base value as TOML, shortened to 40 characters.
+        base: String,
+        /// The new value's type, with its article.
+        got: &'static str,
+    },
+}
+
 /// A parsed dotted path.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FieldPath {
@@ -23,7 +104,7 @@ impl fmt::Display for FieldPath {
 
 impl FieldPath {
     /// Parse `a.b."c.d".0`; the reason on error.
-    pub fn parse(text: &str) -> Result<FieldPath, String> {
+    pub fn parse(text: &str) -> Result<FieldPath, PathError> {
         let mut segments = Vec::new();
         let mut cur = String::new();
         let mut quoted = false;
@@ -35,25 +116,25 @@ impl FieldPath {
                     quoted = true;
                     was_quoted = true;
                 }
-                '"' => return Err("a quote may only surround a whole key".into()),
+                '"' => return Err(PathError::QuoteInsideKey),
                 '.' if !quoted => {
                     if cur.is_empty() && !was_quoted {
-                        return Err("an empty key (two dots, or a dot at an end)".into());
+                        return Err(PathError::EmptyKey);
                     }
                     segments.push(std::mem::take(&mut cur));
                     was_quoted = false;
                 }
                 c if was_quoted && !quoted => {
-                    return Err(format!("text after a quoted key ({c:?})"));
+                    return Err(PathError::TextAfterQuotedKey { found: c });
                 }
                 c => cur.push(c),
             }
         }
         if quoted {
-            return Err("an unterminated quote".into());
+            return Err(PathError::UnterminatedQuote);
         }
         if cur.is_empty() && !was_quoted {
-            return Err(if segments.is_empty() { "an empty path".into() } else { "a dot at the end".into() });
+            return Err(if segments.is_empty() { PathError::EmptyPath } else { PathError::TrailingDot });
         }
         segments.push(cur);
         Ok(FieldPath { text: text.to_string(), segments })
@@ -79,22 +160,15 @@ impl FieldPath {
 
     /// Replace the value the path names in `root` by `value` (converted to the old value's type
     /// where that is exact). The reason on error: the path does not exist, or the type differs.
-    pub fn set(&self, root: &mut Table, value: &Value) -> Result<(), String> {
+    pub fn set(&self, root: &mut Table, value: &Value) -> Result<(), PathError> {
         let slot = self.slot(root)?;
         *slot = coerce(slot, value)?;
         Ok(())
     }
 
-    fn slot<'a>(&self, root: &'a mut Table) -> Result<&'a mut Value, String> {
-        let (first, rest) = self.segments.split_first().ok_or("an empty path")?;
-        let missing = |at: usize| {
-            let prefix = self.segments[..=at].join(".");
-            if at == 0 {
-                format!("the base scenario has no field `{prefix}`")
-            } else {
-                format!("the base scenario has no field `{prefix}` (the path must exist in the base file)")
-            }
-        };
+    fn slot<'a>(&self, root: &'a mut Table) -> Result<&'a mut Value, PathError> {
+        let (first, rest) = self.segments.split_first().ok_or(PathError::EmptyPath)?;
+        let missing = |at: usize| PathError::NoField { prefix: self.segments[..=at].join("."), nested: at > 0 };
         let mut v = root.get_mut(first).ok_or_else(|| missing(0))?;
         for (i, seg) in rest.iter().enumerate() {
             let at = i + 1;
@@ -102,15 +176,18 @@ impl FieldPath {
                 Value::Table(t) => t.get_mut(seg).ok_or_else(|| missing(at))?,
                 Value::Array(a) => {
                     let len = a.len();
-                    let idx: usize = seg.parse().map_err(|_| {
-                        format!("`{}` is an array: index it with a number, not `{seg}`", self.segments[..at].join("."))
+                    let idx: usize = seg.parse().map_err(|_| PathError::NotAnIndex {
+                        array: self.segments[..at].join("."),
+                        segment: seg.clone(),
                     })?;
-                    a.get_mut(idx).ok_or_else(|| {
-                        format!("index {idx} is out of range: `{}` has {len} entries", self.segments[..at].join("."))
+                    a.get_mut(idx).ok_or_else(|| PathError::IndexOutOfRange {
+                        array: self.segments[..at].join("."),
+                        index: idx,
+                        len,
                     })?
                 }
                 other => {
-                    return Err(format!("`{}` is a {}, not a table", self.segments[..at].join("."), other.type_str()))
+                    return Err(PathError::NotATable { prefix: self.segments[..at].join("."), kind: other.type_str() })
                 }
             };
         }
@@ -119,14 +196,14 @@ impl FieldPath {
 }
 
 /// `new` in the type of `old`, or why not.
-fn coerce(old: &Value, new: &Value) -> Result<Value, String> {
-    let mismatch = || format!("expects {} like the base file's {}, got {}", article(old), short(old), article(new));
+fn coerce(old: &Value, new: &Value) -> Result<Value, PathError> {
+    let mismatch = || PathError::TypeMismatch { expected: article(old), base: short(old), got: article(new) };
     match (old, new) {
         (Value::Float(_), Value::Float(_)) => Ok(new.clone()),
         (Value::Float(_), Value::Integer(i)) => Ok(Value::Float(*i as f64)),
         (Value::Integer(_), Value::Integer(_)) => Ok(new.clone()),
         (Value::Integer(_), Value::Float(f)) if f.fract() == 0.0 && f.abs() < 9.0e15 => Ok(Value::Integer(*f as i64)),
-        (Value::Integer(_), Value::Float(f)) => Err(format!("expects an integer, got {f}")),
+        (Value::Integer(_), Value::Float(f)) => Err(PathError::NotAnInteger { value: *f }),
         (Value::String(_), Value::String(_))
         | (Value::Boolean(_), Value::Boolean(_))
         | (Value::Datetime(_), Value::Datetime(_))
@@ -190,9 +267,19 @@ mod tests {
     fn parses_quoted_and_plain_keys() {
         let p = FieldPath::parse(r#"robot."phantom-1.5a".l1_m"#).unwrap();
         assert_eq!(p.segments, ["robot", "phantom-1.5a", "l1_m"]);
-        for bad in ["", "a..b", ".a", "a.", "a\"b\"", "\"a\"b", "\"open"] {
-            assert!(FieldPath::parse(bad).is_err(), "{bad:?} should not parse");
+        let cases = [
+            ("", PathError::EmptyPath),
+            ("a..b", PathError::EmptyKey),
+            (".a", PathError::EmptyKey),
+            ("a.", PathError::TrailingDot),
+            ("a\"b\"", PathError::QuoteInsideKey),
+            ("\"a\"b", PathError::TextAfterQuotedKey { found: 'b' }),
+            ("\"open", PathError::UnterminatedQuote),
+        ];
+        for (bad, want) in cases {
+            assert_eq!(FieldPath::parse(bad), Err(want), "{bad:?}");
         }
+        assert_eq!(FieldPath::parse("\"a\"b").unwrap_err().to_string(), "text after a quoted key ('b')");
     }
 
     #[test]
@@ -215,11 +302,34 @@ mod tests {
     fn refuses_missing_paths_and_wrong_types() {
         let mut t = base();
         let err = |p: &str, v: Value, t: &mut Table| FieldPath::parse(p).unwrap().set(t, &v).unwrap_err();
-        assert!(err("delays.master_to_slave.amplitude", Value::Float(1.0), &mut t).contains("no field"));
-        assert!(err("slave.payload.mass_kg", Value::Float(1.0), &mut t).contains("`slave`"));
-        assert!(err("controller", Value::Float(1.0), &mut t).contains("expects a string"));
-        assert!(err("substeps", Value::Float(2.5), &mut t).contains("integer"));
-        assert!(err("master.input.amplitude_nm.3", Value::Float(1.0), &mut t).contains("out of range"));
-        assert!(err("controller.x", Value::Float(1.0), &mut t).contains("not a table"));
+        let e = err("delays.master_to_slave.amplitude", Value::Float(1.0), &mut t);
+        assert!(
+            matches!(&e, PathError::NoField { prefix, nested: true } if prefix == "delays.master_to_slave.amplitude"),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "the base scenario has no field `delays.master_to_slave.amplitude` (the path must exist in the base file)"
+        );
+        let e = err("slave.payload.mass_kg", Value::Float(1.0), &mut t);
+        assert!(matches!(&e, PathError::NoField { prefix, nested: false } if prefix == "slave"), "{e:?}");
+        assert_eq!(e.to_string(), "the base scenario has no field `slave`");
+        let e = err("controller", Value::Float(1.0), &mut t);
+        assert_eq!(e, PathError::TypeMismatch { expected: "a string", base: "\"paper\"".into(), got: "a float" });
+        assert_eq!(e.to_string(), "expects a string like the base file's \"paper\", got a float");
+        let e = err("substeps", Value::Float(2.5), &mut t);
+        assert_eq!(e, PathError::NotAnInteger { value: 2.5 });
+        assert_eq!(e.to_string(), "expects an integer, got 2.5");
+        let e = err("master.input.amplitude_nm.3", Value::Float(1.0), &mut t);
+        assert_eq!(e, PathError::IndexOutOfRange { array: "master.input.amplitude_nm".into(), index: 3, len: 3 });
+        assert_eq!(e.to_string(), "index 3 is out of range: `master.input.amplitude_nm` has 3 entries");
+        let e = err("master.input.amplitude_nm.x", Value::Float(1.0), &mut t);
+        assert!(matches!(&e, PathError::NotAnIndex { segment, .. } if segment == "x"), "{e:?}");
+        assert_eq!(e.to_string(), "`master.input.amplitude_nm` is an array: index it with a number, not `x`");
+        let e = err("controller.x", Value::Float(1.0), &mut t);
+        assert_eq!(e, PathError::NotATable { prefix: "controller".into(), kind: "string" });
+        assert_eq!(e.to_string(), "`controller` is a string, not a table");
+        let e = err("master.input.amplitude_nm", Value::Array(vec![Value::String("a".into())]), &mut t);
+        assert!(matches!(e, PathError::TypeMismatch { expected: "a float", got: "a string", .. }), "{e:?}");
     }
 }

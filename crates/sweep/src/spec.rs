@@ -201,7 +201,7 @@ impl Sweep {
         for (key, value) in &raw.set {
             let label = format!("[set] {key}");
             let path = FieldPath::parse(key).map_err(|r| axis_err(label.clone(), value, format!("bad path: {r}")))?;
-            path.set(&mut base, value).map_err(|r| axis_err(label.clone(), value, r))?;
+            path.set(&mut base, value).map_err(|r| axis_err(label.clone(), value, r.to_string()))?;
             seen_paths.push(path.as_str().to_string());
         }
 
@@ -218,7 +218,7 @@ impl Sweep {
             let mut scratch = base.clone();
             let mut typed = Vec::with_capacity(values.len());
             for v in &values {
-                path.set(&mut scratch, v).map_err(|r| axis_err(a.path.clone(), v, r))?;
+                path.set(&mut scratch, v).map_err(|r| axis_err(a.path.clone(), v, r.to_string()))?;
                 typed.push(path.get(&scratch).cloned().unwrap_or_else(|| v.clone()));
             }
             let column = a.name.clone().unwrap_or_else(|| a.path.clone());
@@ -375,48 +375,105 @@ fn normalize(p: &Path) -> PathBuf {
     out
 }
 
-fn number(v: &Value, key: &str) -> Result<f64, String> {
+/// Why an `[[axis]]` table gives no usable values ([`axis_values`]). The `Display` text is the
+/// reason alone (the caller names the axis).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub(crate) enum AxisError {
+    /// `from` or `to` is not a finite number.
+    #[error("`{key}` must be a finite number (got {value})")]
+    NotFinite {
+        /// The key: `from` or `to`.
+        key: &'static str,
+        /// The value given.
+        value: Value,
+    },
+    /// Both `values` and a range (`from`, `to`, `steps`) are given.
+    #[error("give either `values` or `from`, `to`, `steps`, not both")]
+    ValuesAndRange,
+    /// Neither `values` nor a range is given.
+    #[error("give `values = [...]` or `from`, `to` and `steps`")]
+    NoValues,
+    /// `scale` with an explicit `values` list.
+    #[error("`scale` applies to a range (`from`, `to`, `steps`), not to `values`")]
+    ScaleWithValues,
+    /// `values = []`.
+    #[error("`values` must not be empty")]
+    EmptyValues,
+    /// A range that lacks one of `from`, `to`, `steps`.
+    #[error("a range needs all of `from`, `to` and `steps`")]
+    IncompleteRange,
+    /// `steps` outside `1..=1000000`.
+    #[error("`steps` must be in 1..=1000000 (got {steps})")]
+    StepsOutOfRange {
+        /// The number of steps given.
+        steps: i64,
+    },
+    /// A `scale` other than `linear` or `log`.
+    #[error("`scale` must be \"linear\" or \"log\" (got {scale:?})")]
+    UnknownScale {
+        /// The scale given.
+        scale: String,
+    },
+    /// `steps = 1` with `from` and `to` different.
+    #[error("`steps` = 1 needs `from` = `to` (got {from} and {to})")]
+    OneStepNeedsEqualEnds {
+        /// The range's start.
+        from: f64,
+        /// The range's end.
+        to: f64,
+    },
+    /// A log range with an end at or below 0.
+    #[error("a log range needs `from` and `to` > 0 (got {from} and {to})")]
+    LogRangeNotPositive {
+        /// The range's start.
+        from: f64,
+        /// The range's end.
+        to: f64,
+    },
+}
+
+fn number(v: &Value, key: &'static str) -> Result<f64, AxisError> {
     match v {
         Value::Float(f) if f.is_finite() => Ok(*f),
         Value::Integer(i) => Ok(*i as f64),
-        other => Err(format!("`{key}` must be a finite number (got {other})")),
+        other => Err(AxisError::NotFinite { key, value: other.clone() }),
     }
 }
 
 /// An axis's values and how they were given, or why not.
-fn axis_values(a: &RawAxis) -> Result<(Vec<Value>, Scale), String> {
+fn axis_values(a: &RawAxis) -> Result<(Vec<Value>, Scale), AxisError> {
     let range = a.from.is_some() || a.to.is_some() || a.steps.is_some();
     match (&a.values, range) {
-        (Some(_), true) => Err("give either `values` or `from`, `to`, `steps`, not both".into()),
-        (None, false) => Err("give `values = [...]` or `from`, `to` and `steps`".into()),
+        (Some(_), true) => Err(AxisError::ValuesAndRange),
+        (None, false) => Err(AxisError::NoValues),
         (Some(v), false) => {
             if a.scale.is_some() {
-                return Err("`scale` applies to a range (`from`, `to`, `steps`), not to `values`".into());
+                return Err(AxisError::ScaleWithValues);
             }
             if v.is_empty() {
-                return Err("`values` must not be empty".into());
+                return Err(AxisError::EmptyValues);
             }
             Ok((v.clone(), Scale::List))
         }
         (None, true) => {
             let (Some(from), Some(to), Some(steps)) = (&a.from, &a.to, a.steps) else {
-                return Err("a range needs all of `from`, `to` and `steps`".into());
+                return Err(AxisError::IncompleteRange);
             };
             let (from, to) = (number(from, "from")?, number(to, "to")?);
             if !(1..=1_000_000).contains(&steps) {
-                return Err(format!("`steps` must be in 1..=1000000 (got {steps})"));
+                return Err(AxisError::StepsOutOfRange { steps });
             }
             let steps = steps as usize;
             let scale = match a.scale.as_deref() {
                 None | Some("linear") => Scale::Linear,
                 Some("log") => Scale::Log,
-                Some(other) => return Err(format!("`scale` must be \"linear\" or \"log\" (got {other:?})")),
+                Some(other) => return Err(AxisError::UnknownScale { scale: other.to_string() }),
             };
             if steps == 1 && from != to {
-                return Err(format!("`steps` = 1 needs `from` = `to` (got {from} and {to})"));
+                return Err(AxisError::OneStepNeedsEqualEnds { from, to });
             }
             if scale == Scale::Log && (from <= 0.0 || to <= 0.0) {
-                return Err(format!("a log range needs `from` and `to` > 0 (got {from} and {to})"));
+                return Err(AxisError::LogRangeNotPositive { from, to });
             }
             let at = |i: usize| -> f64 {
                 if i == 0 {
@@ -560,6 +617,34 @@ mod tests {
             let msg = err.to_string();
             assert!(msg.contains(want), "{body:?}: {msg}");
         }
+    }
+
+    #[test]
+    fn axis_values_say_why_not() {
+        let raw = |body: &str| -> RawAxis { toml::from_str(&format!("path = \"x\"\n{body}")).unwrap() };
+        let err = |body: &str| axis_values(&raw(body)).unwrap_err();
+        assert_eq!(err("values = [1.0]\nfrom = 0"), AxisError::ValuesAndRange);
+        assert_eq!(err(""), AxisError::NoValues);
+        assert_eq!(err("values = [1.0]\nscale = \"log\""), AxisError::ScaleWithValues);
+        assert_eq!(err("values = []"), AxisError::EmptyValues);
+        assert_eq!(err("from = 0\nto = 1"), AxisError::IncompleteRange);
+        assert_eq!(
+            err("from = \"a\"\nto = 1\nsteps = 2"),
+            AxisError::NotFinite { key: "from", value: Value::String("a".into()) }
+        );
+        assert!(matches!(err("from = 0\nto = nan\nsteps = 2"), AxisError::NotFinite { key: "to", .. }));
+        assert_eq!(err("from = 0\nto = 1\nsteps = 0"), AxisError::StepsOutOfRange { steps: 0 });
+        let e = err("from = 0\nto = 1\nsteps = 2\nscale = \"exp\"");
+        assert_eq!(e, AxisError::UnknownScale { scale: "exp".into() });
+        assert_eq!(e.to_string(), "`scale` must be \"linear\" or \"log\" (got \"exp\")");
+        let e = err("from = 0\nto = 1\nsteps = 1");
+        assert_eq!(e, AxisError::OneStepNeedsEqualEnds { from: 0.0, to: 1.0 });
+        assert_eq!(e.to_string(), "`steps` = 1 needs `from` = `to` (got 0 and 1)");
+        let e = err("from = 0\nto = 1\nsteps = 3\nscale = \"log\"");
+        assert_eq!(e, AxisError::LogRangeNotPositive { from: 0.0, to: 1.0 });
+        assert_eq!(e.to_string(), "a log range needs `from` and `to` > 0 (got 0 and 1)");
+        assert_eq!(err("from = \"a\"\nto = 1\nsteps = 2").to_string(), "`from` must be a finite number (got \"a\")");
+        assert_eq!(axis_values(&raw("from = 2\nto = 2\nsteps = 1")).unwrap(), (vec![Value::Float(2.0)], Scale::Linear));
     }
 
     #[test]
