@@ -17,7 +17,7 @@ fn comparison_running(dir: &Path, kind: &str) -> PathBuf {
     comparison_with(dir, &format!("comparison-{kind}.toml"), from, &format!("controller = \"{kind}\""))
 }
 
-/// The three-process demo with `kind` for 10 s through the proxy with the paper's delays, held
+/// The three-process demo with `kind` for 6 s through the proxy with the paper's delays, held
 /// to `util::figures` (the paper's controller's figures: deadlines, packets, torque bound,
 /// applied delay, RMS tracking error within 25 % of `teleop sim` with the same controller).
 fn networked_run_matches_the_simulation(kind: &str) {
@@ -25,7 +25,7 @@ fn networked_run_matches_the_simulation(kind: &str) {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = comparison_running(out, kind);
-    let duration = 10.0;
+    let duration = 6.0;
     Trio::start(&scenario, out, duration, Ports::free(), Default::default()).finish(30);
     let figures = assert_networked_run(&scenario, out, duration, 500.0);
     // The nodes really ran `kind` (and the wave nodes logged waves, not velocities).

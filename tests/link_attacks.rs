@@ -13,8 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::util::attack::{
-    free_addr, key_file, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra, Hook,
-    Relay,
+    free_addr, key_file, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra, Hook, Relay,
 };
 use crate::util::summary::norm;
 use crate::util::{path_str, serial, simulate, start_in, NodeSummary, Samples};

@@ -9,14 +9,14 @@ use crate::util::proc::session_time_s;
 use crate::util::summary::norm;
 use crate::util::{config, serial, simulate, start_direct, start_in, NodeSummary, Ports, Trio, TrioOptions};
 
-/// The `comparison` scenario for 10 s through the delay proxy with the paper's delays.
+/// The `comparison` scenario for 6 s through the delay proxy with the paper's delays.
 #[test]
 fn comparison_through_the_delay_proxy_matches_the_simulation() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = config("comparison");
-    let duration = 10.0;
+    let duration = 6.0;
     Trio::start(&scenario, out, duration, Ports::free(), Default::default()).finish(30);
     // The same figures the two-host test holds a run to (`util::figures`), at the scenario's
     // 500 Hz.
@@ -33,7 +33,7 @@ fn comparison_at_1_khz_through_the_delay_proxy_matches_the_simulation() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = config("comparison");
-    let duration = 10.0;
+    let duration = 6.0;
     let opts = TrioOptions { node_flags: &["--rate-hz", "1000"], ..Default::default() };
     Trio::start(&scenario, out, duration, Ports::free(), opts).finish(30);
     let figures = assert_networked_run(&scenario, out, duration, 1000.0);

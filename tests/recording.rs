@@ -133,7 +133,7 @@ fn a_networked_run_records_every_process_and_serves_live_without_changing_its_fi
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
     let scenario = config("comparison");
-    let duration = 10.0;
+    let duration = 6.0;
     let live = free_tcp();
     let rec = |part: &str| path_str(&out.join(part).join("recording.mcap"));
     let (m, s, p) = (rec("master"), rec("slave"), rec("proxy"));

@@ -132,7 +132,8 @@ fn compare(at: &str, want: &Value, got: &Value, diffs: &mut Vec<String>) {
 #[test]
 fn sim_metrics_match_the_snapshot() {
     let runs = current_metrics();
-    let how = "regenerate with `UPDATE_SNAPSHOTS=1 cargo test --profile ci --test tests snapshot` (and review the diff)";
+    let how =
+        "regenerate with `UPDATE_SNAPSHOTS=1 cargo test --profile ci --test tests snapshot` (and review the diff)";
     let path = snapshot_path();
     if update_requested() {
         let mut entries = Map::new();

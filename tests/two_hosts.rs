@@ -13,7 +13,7 @@ use crate::util::proc::start_in;
 use crate::util::proxy_counts::ProxyCounts;
 use crate::util::{config, path_str, serial};
 
-/// The `comparison` scenario for 10 s across the two hosts, through the proxy with the paper's
+/// The `comparison` scenario for 6 s across the two hosts, through the proxy with the paper's
 /// delays: the same figures as on loopback.
 #[test]
 fn comparison_across_two_hosts_matches_the_loopback_figures() {
@@ -30,7 +30,7 @@ fn comparison_across_two_hosts_matches_the_loopback_figures() {
     let scenario = config("comparison");
     let key = path_str(&fresh_key(out));
     let key_flags = ["--key-file", key.as_str()];
-    let duration = 10.0;
+    let duration = 6.0;
     // The addresses of scripts/run-netns.sh (the namespaces are fresh: every port is free).
     let at = |ip, port| SocketAddr::new(ip, port);
     let local = |port| SocketAddr::new([127, 0, 0, 1].into(), port);

@@ -18,8 +18,8 @@ use super::{simulate_at, NodeSummary, ProxySummary, Samples};
 /// rate (written to `out/sim`). Returns the figures, one line.
 ///
 /// The margins are the machine's, stated: the hypervisor stalls a CPU for 10 ms now and then and
-/// for 100 ms or more rarely, so how many deadlines one 10 s run misses depends on when it ran (a
-/// CI run missed 57 of 5 000 on the slave). 5 % allows 500 ms of stalls. The datagrams a stall
+/// for 100 ms or more rarely, so how many deadlines a run misses depends on when it ran (a CI run
+/// missed 57 of 5 000 on the slave in 10 s). 5 % allows 300 ms of stalls in the 6 s runs. The datagrams a stall
 /// holds are released late by as much, so the applied delay is held to 1 ms at the median and to
 /// 10 ms on all but 5 % of the datagrams (`packets.csv`): a run here had a 160 ms stall and an
 /// applied-delay p99 of 142 ms. A proxy that loses the delay is off on most of them (forged timestamps:

@@ -135,7 +135,6 @@ impl NodeSummary {
         &self.node.tick
     }
 
-
     /// The rate the node ran at (the scenario's, or `--rate-hz`).
     pub fn rate_hz(&self) -> f64 {
         self.node.rate_hz

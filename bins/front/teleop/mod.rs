@@ -127,8 +127,7 @@ pub fn main(registry: Registry) -> ExitCode {
 
 /// The command line with `--controller`'s values and their help taken from `registry`.
 fn with_controllers(command: clap::Command, registry: &Registry) -> clap::Command {
-    let values: Vec<PossibleValue> =
-        registry.entries().map(|e| PossibleValue::new(e.name()).help(e.about())).collect();
+    let values: Vec<PossibleValue> = registry.entries().map(|e| PossibleValue::new(e.name()).help(e.about())).collect();
     let parser = PossibleValuesParser::new(values);
     let set = |c: clap::Command| c.mut_arg("controller", |a| a.value_parser(parser.clone()));
     command

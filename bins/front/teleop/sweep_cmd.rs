@@ -198,7 +198,8 @@ fn show(path: &std::path::Path, point: Option<usize>, registry: &Registry) -> Re
             )));
         }
         let text = sweep.scenario_text(id);
-        teleop_sweep::point::validate(&text, &sweep.base_path, registry).map_err(|e| Failure { code: 2, error: e.into() })?;
+        teleop_sweep::point::validate(&text, &sweep.base_path, registry)
+            .map_err(|e| Failure { code: 2, error: e.into() })?;
         println!("# point {id} of sweep {:?}: {}", sweep.name, sweep.describe(id));
         print!("{text}");
         return Ok(());

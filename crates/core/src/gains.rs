@@ -89,12 +89,7 @@ pub fn check_paper(side: &'static str, g: &PaperGains, tau_max: f64, incoming_ra
 
 /// The design rule of [34] for one side: `gamma_i + Kp <= tau_M` per joint, `gamma_i` the
 /// largest gravity torque of joint `i` over its range (one entry per joint).
-pub fn check_baseline(
-    side: &'static str,
-    g: &BaselineGains,
-    tau_max: f64,
-    max_gravity: &[f64],
-) -> SideConditions {
+pub fn check_baseline(side: &'static str, g: &BaselineGains, tau_max: f64, max_gravity: &[f64]) -> SideConditions {
     let conditions = max_gravity
         .iter()
         .enumerate()

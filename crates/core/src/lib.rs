@@ -26,7 +26,9 @@ pub mod sensor;
 pub mod side;
 pub mod wave;
 
-pub use controller::{AnyController, BaselineController, BaselineGains, Command, Controller, PaperController, PaperGains};
+pub use controller::{
+    AnyController, BaselineController, BaselineGains, Command, Controller, PaperController, PaperGains,
+};
 pub use delay::{DelayLine, DelayProfile};
 pub use exchange::{Channel, ChannelEnergy, Exchange, ExchangeKind};
 pub use math::{Matrix, Vector};

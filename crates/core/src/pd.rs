@@ -8,10 +8,10 @@
 //!
 //! Its delay-dependent gain condition (PD-2) is checked by [`crate::gains::check_pd`].
 
+use crate::controller::actuate;
 use crate::controller::{Command, Controller, Diagnostics, Observation};
 use crate::math::Vector;
 use crate::robot::Robot;
-use crate::controller::actuate;
 
 /// Gains of P+d for one side, per joint: `K` (Nm/rad) and the damping `B` (Nm s/rad).
 ///

@@ -1,8 +1,8 @@
 //! Controllers (MODEL.md sections 4 and 5) and the gain checks of Theorem 4.1 and [34].
 
 use proptest::prelude::*;
-use teleop_core::controller::{switching, Observation};
 use teleop_core::controller::actuate;
+use teleop_core::controller::{switching, Observation};
 use teleop_core::gains::{check_baseline, check_paper, SideConditions};
 use teleop_core::math::Vector;
 use teleop_core::plant::{Exogenous, Friction, PlantConfig};
@@ -341,7 +341,10 @@ fn side_tick_follows_the_order_of_operations() {
     let remote = teleop_core::JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::new(0.1, -0.2, 0.05) };
     for k in 0..200 {
         let t = k as f64 * DT;
-        let rec = side.step(t, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control).map(|s| s.record).unwrap();
+        let rec = side
+            .step(t, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control)
+            .map(|s| s.record)
+            .unwrap();
         let obs = Observation { t, q: plant.state.q, qd: plant.state.qd, remote_q: remote.q, remote_qd: remote.qd };
         let cmd = c.command(&obs);
         let qdd = plant.acceleration(t, &cmd.tau).unwrap();
@@ -426,7 +429,8 @@ fn paper_gain_check_failures() {
 #[test]
 fn baseline_design_rule() {
     let gamma = Phantom::default().max_gravity_torque();
-    let SideConditions { conditions: ok, .. } = check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
+    let SideConditions { conditions: ok, .. } =
+        check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
     assert_eq!(ok.len(), 3);
     assert!(ok.iter().all(|c| c.holds), "Kp = 0.12 must pass: {ok:?}");
     let worst = ok.iter().map(|c| c.lhs).fold(0.0, f64::max);

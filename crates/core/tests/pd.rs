@@ -182,7 +182,9 @@ fn pd_gravity_hold() {
         let remote = teleop_core::JointSample { q: q0, qd: Vector::<3>::zeros() };
         let mut worst = Vector::<3>::zeros();
         for k in 0..2500u64 {
-            s.step(k as f64 * DT, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control).map(|s| s.record).expect("plant");
+            s.step(k as f64 * DT, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control)
+                .map(|s| s.record)
+                .expect("plant");
             worst = worst.zip_map(&(s.plant.state.q - q0), |w, d| w.max(d.abs()));
         }
         let end = s.plant.state.q - q0;

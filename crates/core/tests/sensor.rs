@@ -209,7 +209,10 @@ fn run_master(sensor: Option<SensorConfig<3>>) -> Vec<(teleop_core::TickRecord<3
     (0..1000)
         .map(|k| {
             let sent = side.sample();
-            let r = side.step(k as f64 * common::DT, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control).map(|s| s.record).expect("tick");
+            let r = side
+                .step(k as f64 * common::DT, &teleop_core::Remote::new(remote, None), teleop_core::Drive::Control)
+                .map(|s| s.record)
+                .expect("tick");
             (r, sent)
         })
         .collect()

@@ -18,11 +18,13 @@
 //! (`src/main.rs`) is the whole `teleop` command line with it added to the registry.
 
 use serde::Deserialize;
+use teleop_core::controller::actuate;
 use teleop_core::controller::{AnyController, Command, Controller, Diagnostics, Observation};
 use teleop_core::gains::GainReport;
-use teleop_core::controller::actuate;
 use teleop_core::{Robot, Vector};
-use teleop_scenario::{CheckContext, ConfigError, ControllerColumn, ControllerDef, Registry, RobotKind, SideContext, Table};
+use teleop_scenario::{
+    CheckContext, ConfigError, ControllerColumn, ControllerDef, Registry, RobotKind, SideContext, Table,
+};
 
 /// Plain PD on the delayed remote state, with the nominal gravity.
 #[derive(Debug, Clone)]
@@ -90,7 +92,8 @@ impl ControllerDef for PlainPdDef {
     type Gains = PlainPdGains;
     const NAME: &'static str = "plain-pd";
     const LABEL: &'static str = "plain PD";
-    const ABOUT: &'static str = "Plain PD on the delayed remote state, no delay compensation (an example): `[plain-pd]`";
+    const ABOUT: &'static str =
+        "Plain PD on the delayed remote state, no delay compensation (an example): `[plain-pd]`";
     const COLUMNS: &'static [ControllerColumn] =
         &[ControllerColumn { name: "spring", unit: "J", about: "coupling spring energy 1/2 K |e|^2" }];
     /// The paper's physical gains, `K = tau_M K2`, `D = tau_M K1` at `tau_M = 0.2` Nm.
@@ -99,7 +102,10 @@ impl ControllerDef for PlainPdDef {
     fn parse(table: &Table<'_>) -> Result<PlainPdGains, ConfigError> {
         let raw: RawPlainPd = table.deserialize()?;
         let v = table.check();
-        Ok(PlainPdGains { k: v.positive("k_nm_per_rad", raw.k_nm_per_rad)?, d: v.non_negative("d_nms_per_rad", raw.d_nms_per_rad)? })
+        Ok(PlainPdGains {
+            k: v.positive("k_nm_per_rad", raw.k_nm_per_rad)?,
+            d: v.non_negative("d_nms_per_rad", raw.d_nms_per_rad)?,
+        })
     }
 
     fn build<const N: usize, R: RobotKind<N>>(g: &PlainPdGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {

@@ -85,7 +85,8 @@ fn the_registered_controller_is_known_by_name_with_its_defaults_and_column() {
     let header = teleop_sim::header_for(&s, c);
     assert_eq!(&header[header.len() - 2..], ["springm", "springs"]);
     // Without the example's entry, the toolkit does not know the table.
-    let text = std::fs::read_to_string(config("comparison")).expect("read") + "\n[plain-pd]\nk_nm_per_rad = 1.0\nd_nms_per_rad = 0.1\n";
+    let text = std::fs::read_to_string(config("comparison")).expect("read")
+        + "\n[plain-pd]\nk_nm_per_rad = 1.0\nd_nms_per_rad = 0.1\n";
     let e = Scenario::from_toml(&text, &config("comparison")).expect_err("unknown table");
     assert!(e.to_string().contains("plain-pd"), "{e}");
 }
@@ -167,10 +168,22 @@ fn the_example_controller_runs_sim_compare_and_a_networked_pair() {
     assert!(text(&o).contains("plain-pd"), "--controller lists it: {}", text(&o));
 
     // sim: refused without --allow-unproven-gains (its check proves nothing), then run.
-    let o = example(&["sim", cfg, "--controller", "plain-pd", "--duration", "1", "--no-plots", "--out", &out("refused")]);
+    let o =
+        example(&["sim", cfg, "--controller", "plain-pd", "--duration", "1", "--no-plots", "--out", &out("refused")]);
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     assert!(text(&o).contains("plain PD has no delay-dependent gain condition"), "{}", text(&o));
-    let o = example(&["sim", cfg, "--controller", "plain-pd", "--duration", "1", "--no-plots", "--allow-unproven-gains", "--out", &out("sim")]);
+    let o = example(&[
+        "sim",
+        cfg,
+        "--controller",
+        "plain-pd",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--allow-unproven-gains",
+        "--out",
+        &out("sim"),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let s = summary(&dir.path().join("sim"));
     assert_eq!((s["controller"].as_str(), s["ticks"].as_u64()), (Some("plain-pd"), Some(500)));

@@ -71,34 +71,51 @@ pub fn columns<const N: usize>(
     c.per_joint("e", me, N, "rad", "error q - q_l(t - T)", Some((joints, "e")), |v, j| v.record.error[j]);
     c.column(format!("w{me}1"), "1", "estimate w1", Some((estimate, "w1")), |v, _| v.record.diagnostics.w1);
     c.column(format!("w{me}2"), "1", "estimate w2", Some((estimate, "w2")), |v, _| v.record.diagnostics.w2);
-    c.per_joint("q", other, N, "rad", "remote joint angle in use", Some((remote, "q")), |v, j| {
-        v.record.remote.q[j]
-    });
+    c.per_joint("q", other, N, "rad", "remote joint angle in use", Some((remote, "q")), |v, j| v.record.remote.q[j]);
     match exchange {
-        ExchangeKind::State => c.per_joint("dq", other, N, "rad/s", "remote joint velocity in use", Some((remote, "dq")), |v, j| {
-            v.record.remote.qd[j]
-        }),
-        ExchangeKind::Wave => c.per_joint("wave", other, N, "sqrt(W)", "incoming wave in use", Some((remote, "wave")), |v, j| {
-            v.record.remote.qd[j]
-        }),
+        ExchangeKind::State => {
+            c.per_joint("dq", other, N, "rad/s", "remote joint velocity in use", Some((remote, "dq")), |v, j| {
+                v.record.remote.qd[j]
+            })
+        }
+        ExchangeKind::Wave => {
+            c.per_joint("wave", other, N, "sqrt(W)", "incoming wave in use", Some((remote, "wave")), |v, j| {
+                v.record.remote.qd[j]
+            })
+        }
     };
-    c.column("remote_timestamp_s", "s", "send time of the remote sample in use (sender clock)", Some((remote, "timestamp_s")), |v, _| {
-        v.remote_timestamp_s
-    });
+    c.column(
+        "remote_timestamp_s",
+        "s",
+        "send time of the remote sample in use (sender clock)",
+        Some((remote, "timestamp_s")),
+        |v, _| v.remote_timestamp_s,
+    );
     c.difference(remote, "age_s", "t", "remote_timestamp_s");
     c.column("lateness_us", "us", "the tick's lateness", Some((timing, "lateness_us")), |v, _| v.lateness_us);
     c.column("skipped", "1", "deadlines skipped before the tick", Some((timing, "skipped")), |v, _| v.skipped);
     c.column("fresh", "1", "a new remote sample arrived in the tick", Some((remote, "fresh")), |v, _| v.fresh);
-    c.column("state", "1", "watchdog state: 0 tracking, 1 hold, 2 safe, 3 recovering", Some((link, "state")), |v, _| v.state);
+    c.column(
+        "state",
+        "1",
+        "watchdog state: 0 tracking, 1 hold, 2 safe, 3 recovering",
+        Some((link, "state")),
+        |v, _| v.state,
+    );
     let names: Vec<&'static str> = LinkState::ALL.iter().map(|s| s.as_str()).collect();
     c.label(link, "state_name", "state", &names);
     if role == SideName::Slave {
         c.column("phi", "rad", "payload pendulum angle", Some((estimate, "phi")), |v, _| v.record.state.phi);
     }
     for (k, col) in controller.entry.columns().iter().enumerate() {
-        c.indexed(format!("{}{me}", col.name), col.unit, col.about, Some((estimate, col.name)), |v, k| {
-            v.record.diagnostics.columns[k]
-        }, k);
+        c.indexed(
+            format!("{}{me}", col.name),
+            col.unit,
+            col.about,
+            Some((estimate, col.name)),
+            |v, k| v.record.diagnostics.columns[k],
+            k,
+        );
     }
     c
 }

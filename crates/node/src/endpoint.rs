@@ -637,7 +637,9 @@ mod tests {
     }
 
     fn message(kind: Kind, session: u64, seq: u64, echo: u64, q: &[f64]) -> StateMessage {
-        StateMessage::new(kind, session, seq, seq.wrapping_mul(P), q, &vec![0.5; q.len()]).expect("valid message").echoing(echo)
+        StateMessage::new(kind, session, seq, seq.wrapping_mul(P), q, &vec![0.5; q.len()])
+            .expect("valid message")
+            .echoing(echo)
     }
 
     fn bytes(msg: &StateMessage, key: Option<&Key>) -> Vec<u8> {

@@ -30,7 +30,7 @@ mod alloc_tests;
 pub use endpoint::{Endpoint, LinkConfig, PollOutcome, Received, Reject, RejectSet, Rejections, Transmit};
 pub use link::Link;
 pub use node::{run, NodeOptions, NodeTick};
-pub use tick::{CoreConfig, Event, Events, NodeCore, TickOut};
 pub use plausible::{Bounds, StateField, Violation};
 pub use summary::{NodeSummary, OwnStateImplausible, TickSummary};
 pub use teleop_core::SideName;
+pub use tick::{CoreConfig, Event, Events, NodeCore, TickOut};

@@ -77,7 +77,12 @@ pub struct NodeTick<const N: usize, R> {
 
 impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
     /// The shell around `core`: `socket` bound, rows to `rows`, events to `events`.
-    pub fn new(core: NodeCore<N, R>, socket: UdpSocket, rows: RowSender, events: Sender<Event>) -> std::io::Result<Self> {
+    pub fn new(
+        core: NodeCore<N, R>,
+        socket: UdpSocket,
+        rows: RowSender,
+        events: Sender<Event>,
+    ) -> std::io::Result<Self> {
         Ok(NodeTick { core, link: Link::new(socket)?, tx: [0; MAX_DATAGRAM], rows, events, dropped_events: 0 })
     }
 

@@ -434,7 +434,9 @@ mod tests {
         newer.schema_version = NODE_SUMMARY_SCHEMA_VERSION + 1;
         newer.write(&path).expect("writes");
         let found = u64::from(NODE_SUMMARY_SCHEMA_VERSION + 1);
-        assert!(matches!(NodeSummary::read(&path), Err(teleop_record::SummaryError::Version { found: f, .. }) if f == found));
+        assert!(
+            matches!(NodeSummary::read(&path), Err(teleop_record::SummaryError::Version { found: f, .. }) if f == found)
+        );
         std::fs::write(&path, r#"{"schema_version": 2}"#).expect("writes");
         assert!(matches!(NodeSummary::read(&path), Err(teleop_record::SummaryError::Parse { .. })));
         std::fs::remove_dir_all(&dir).expect("clean up");

@@ -379,14 +379,54 @@ pub struct PacketColumn {
 /// channels and messages (`crate::recording`) are made from this table.
 pub const PACKET_COLUMNS: [PacketColumn; 9] = [
     PacketColumn { name: "direction", unit: "", about: "m2s or s2m", value: PacketValue::Direction },
-    PacketColumn { name: "seq", unit: "1", about: "the datagram's sequence (-1: header not parsed)", value: PacketValue::Sequence },
-    PacketColumn { name: "arrival_s", unit: "s", about: "when it reached the proxy", value: PacketValue::Seconds(|e| e.arrival_ns) },
-    PacketColumn { name: "t_send_s", unit: "s", about: "its send time, mapped onto the proxy's clock", value: PacketValue::Seconds(|e| e.t_send_ns) },
-    PacketColumn { name: "scheduled_release_s", unit: "s", about: "the release rule's instant", value: PacketValue::Seconds(|e| e.scheduled_ns) },
-    PacketColumn { name: "actual_release_s", unit: "s", about: "when it was sent on", value: PacketValue::Seconds(|e| e.actual_ns) },
-    PacketColumn { name: "applied_delay_s", unit: "s", about: "actual - t_send", value: PacketValue::Seconds(|e| e.actual_ns.saturating_sub(e.t_send_ns)) },
-    PacketColumn { name: "profile_delay_s", unit: "s", about: "T(actual), the profile's delay", value: PacketValue::Seconds(|e| e.profile_delay_ns) },
-    PacketColumn { name: "release_error_us", unit: "us", about: "actual - scheduled", value: PacketValue::Micros(|e| e.actual_ns.saturating_sub(e.scheduled_ns)) },
+    PacketColumn {
+        name: "seq",
+        unit: "1",
+        about: "the datagram's sequence (-1: header not parsed)",
+        value: PacketValue::Sequence,
+    },
+    PacketColumn {
+        name: "arrival_s",
+        unit: "s",
+        about: "when it reached the proxy",
+        value: PacketValue::Seconds(|e| e.arrival_ns),
+    },
+    PacketColumn {
+        name: "t_send_s",
+        unit: "s",
+        about: "its send time, mapped onto the proxy's clock",
+        value: PacketValue::Seconds(|e| e.t_send_ns),
+    },
+    PacketColumn {
+        name: "scheduled_release_s",
+        unit: "s",
+        about: "the release rule's instant",
+        value: PacketValue::Seconds(|e| e.scheduled_ns),
+    },
+    PacketColumn {
+        name: "actual_release_s",
+        unit: "s",
+        about: "when it was sent on",
+        value: PacketValue::Seconds(|e| e.actual_ns),
+    },
+    PacketColumn {
+        name: "applied_delay_s",
+        unit: "s",
+        about: "actual - t_send",
+        value: PacketValue::Seconds(|e| e.actual_ns.saturating_sub(e.t_send_ns)),
+    },
+    PacketColumn {
+        name: "profile_delay_s",
+        unit: "s",
+        about: "T(actual), the profile's delay",
+        value: PacketValue::Seconds(|e| e.profile_delay_ns),
+    },
+    PacketColumn {
+        name: "release_error_us",
+        unit: "us",
+        about: "actual - scheduled",
+        value: PacketValue::Micros(|e| e.actual_ns.saturating_sub(e.scheduled_ns)),
+    },
 ];
 
 impl PacketLog {

@@ -198,7 +198,9 @@ impl<V> Columns<V> {
                         None => fields.push((field, Field::Columns(vec![&c.name], c.array))),
                     }
                 }
-                Entry::Derived { channel, field, source } => per_channel[channel.0].push((field, Field::Derived(source))),
+                Entry::Derived { channel, field, source } => {
+                    per_channel[channel.0].push((field, Field::Derived(source)))
+                }
             }
         }
         let mut l = RowLayout::new(&self.header(), time)?;
@@ -216,7 +218,6 @@ impl<V> Columns<V> {
         }
         Ok(l)
     }
-
 }
 
 #[cfg(test)]

@@ -106,7 +106,8 @@ impl Scenario {
         let spec = sides.spec(side);
         let plant = Plant::new(sides.robot.clone(), spec.plant, spec.initial);
         let ctx = SideContext { scenario: self, sides, side, runner };
-        let built = Side::new(plant, R::build(controller.entry.as_ref(), controller.gains.as_ref(), &ctx), self.period_s());
+        let built =
+            Side::new(plant, R::build(controller.entry.as_ref(), controller.gains.as_ref(), &ctx), self.period_s());
         match spec.sensor {
             Some(sensor) => built.with_sensor(sensor),
             None => built,

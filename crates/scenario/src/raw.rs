@@ -15,7 +15,6 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-
 /// The fields of a scenario file other than the controllers' gains tables, which the controller
 /// registry reads (`crate::registry`).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]

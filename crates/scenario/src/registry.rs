@@ -22,7 +22,7 @@ use std::sync::Arc;
 use serde::de::DeserializeOwned;
 use teleop_core::controller::AnyController;
 use teleop_core::gains::GainReport;
-use teleop_core::{DelayProfile, PlanarArm, Phantom, Robot, SideName};
+use teleop_core::{DelayProfile, Phantom, PlanarArm, Robot, SideName};
 use toml::de::DeValue;
 use toml::Spanned;
 

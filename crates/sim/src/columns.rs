@@ -67,9 +67,23 @@ pub fn columns<const N: usize>(s: &Scenario, controller: &Configured) -> Columns
     c.column("delay_s_s", "s", "T_s(t), slave to master", Some((delay, "s2m_s")), |v, _| v.delay_s_s);
     for (k, col) in controller.entry.columns().iter().enumerate() {
         let m = format!("master {}", col.about);
-        c.indexed(format!("{}m", col.name), col.unit, m, Some((xm, col.name)), |v, k| v.master.diagnostics.columns[k], k);
+        c.indexed(
+            format!("{}m", col.name),
+            col.unit,
+            m,
+            Some((xm, col.name)),
+            |v, k| v.master.diagnostics.columns[k],
+            k,
+        );
         let s = format!("slave {}", col.about);
-        c.indexed(format!("{}s", col.name), col.unit, s, Some((xs, col.name)), |v, k| v.slave.diagnostics.columns[k], k);
+        c.indexed(
+            format!("{}s", col.name),
+            col.unit,
+            s,
+            Some((xs, col.name)),
+            |v, k| v.slave.diagnostics.columns[k],
+            k,
+        );
     }
     c
 }

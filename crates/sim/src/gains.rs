@@ -31,7 +31,10 @@ impl GainCheck {
                 vec![],
                 sides
                     .iter()
-                    .map(|s| BaselineCheck { side: s.side.to_string(), conditions: s.conditions.iter().map(cond).collect() })
+                    .map(|s| BaselineCheck {
+                        side: s.side.to_string(),
+                        conditions: s.conditions.iter().map(cond).collect(),
+                    })
                     .collect(),
             ),
             _ => (vec![], vec![]),

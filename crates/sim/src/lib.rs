@@ -413,8 +413,9 @@ mod tests {
     #[test]
     fn a_run_repeats_from_the_config_in_its_summary() {
         let s = short_run();
-        let again = Scenario::from_document(&s.config, Path::new("summary.json"), &teleop_scenario::Registry::builtin())
-            .expect("the echo is a scenario");
+        let again =
+            Scenario::from_document(&s.config, Path::new("summary.json"), &teleop_scenario::Registry::builtin())
+                .expect("the echo is a scenario");
         assert_eq!((again.duration_s, again.controller.as_str()), (0.1, "paper"));
         let r = simulate(&again, "paper").expect("runs").summary;
         assert_eq!(r.rms_sync_error_rad, s.rms_sync_error_rad);

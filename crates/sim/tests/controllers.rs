@@ -102,10 +102,7 @@ fn wave_energy_accounts_every_tick() {
 fn pd_and_wave_on_every_phantom_scenario() {
     for name in ["comparison", "comparison-nopayload", "free-motion", "obstacle"] {
         let s = Scenario::load(&config(name)).expect("loads");
-        assert_eq!(
-            s.controller_names(),
-            ["paper", "baseline", "pd", "wave"]
-        );
+        assert_eq!(s.controller_names(), ["paper", "baseline", "pd", "wave"]);
         for kind in ["pd", "wave"] {
             let run = simulate(&s, kind).expect("the scenario has the controller").summary;
             assert_eq!(run.failure, None, "{name} {kind:?}");

@@ -60,7 +60,8 @@ impl ControllerDef for Paper {
     type Gains = PaperSides;
     const NAME: &'static str = "paper";
     const LABEL: &'static str = "paper";
-    const ABOUT: &'static str = "The adaptive switched controller of the paper, (11)-(19): `[paper.master]`, `[paper.slave]`";
+    const ABOUT: &'static str =
+        "The adaptive switched controller of the paper, (11)-(19): `[paper.master]`, `[paper.slave]`";
 
     fn parse(table: &Table<'_>) -> Result<PaperSides, ConfigError> {
         let raw: RawPaper = table.deserialize()?;

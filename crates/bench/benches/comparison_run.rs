@@ -1,6 +1,6 @@
 //! The whole 20 s `comparison` scenario (payload), both sides, one controller at a time: 10 000
 //! ticks of the shared tick function with the delay lines, metrics and sample rows in memory (no
-//! file output). Run: `cargo bench -p teleop-sim --bench comparison_run`.
+//! file output). Run: `cargo bench -p teleop-bench --bench comparison_run`.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -15,7 +15,14 @@ fn comparison_run(c: &mut Criterion) {
     group.sample_size(20);
     for kind in ["paper", "baseline"] {
         group.bench_function(kind, |b| {
-            b.iter(|| black_box(teleop_sim::simulate(black_box(&scenario), kind).expect("the scenario has the controller").summary.ticks))
+            b.iter(|| {
+                black_box(
+                    teleop_sim::simulate(black_box(&scenario), kind)
+                        .expect("the scenario has the controller")
+                        .summary
+                        .ticks,
+                )
+            })
         });
     }
     group.finish();

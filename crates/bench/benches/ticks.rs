@@ -1,6 +1,6 @@
 //! One controller tick and one plant tick (4 RK4 sub-steps) of the PHANToM with the payload, and
 //! one sensor sample (quantization, noise, both filters).
-//! Run: `cargo bench -p teleop-core --bench ticks`.
+//! Run: `cargo bench -p teleop-bench --bench ticks`.
 
 use std::hint::black_box;
 
@@ -8,8 +8,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use teleop_core::controller::{Controller, Observation};
 use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, Sine, Stops};
 use teleop_core::{
-    DelayGain, DelayProfile, PaperController, PaperGains, PdController, PdGains, Phantom, Plant, PlantState, Sensor,
-    SensorConfig, SideName, Vector, WaveChannel, WaveController, WaveGains, Exchange,
+    DelayGain, DelayProfile, Exchange, PaperController, PaperGains, PdController, PdGains, Phantom, Plant, PlantState,
+    Sensor, SensorConfig, SideName, Vector, WaveChannel, WaveController, WaveGains,
 };
 
 fn observation(k: usize) -> Observation<3> {
