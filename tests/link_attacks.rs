@@ -92,7 +92,7 @@ fn a_recording_of_an_earlier_run_cannot_take_over_a_fresh_slave() {
     let replayed = replayed.load(Ordering::Relaxed);
     eprintln!("ATTACK (1) replayed {replayed} datagrams of an earlier run");
     let extra = Extra::of_run(&run2.join("slave"));
-    eprintln!("ATTACK (1) slave handshake datagrams: {:?}", extra.handshake());
+    eprintln!("ATTACK (1) slave handshake datagrams: {}", extra.handshake());
     assert!(replayed >= 1000, "replayed only {replayed}");
     let slave = NodeSummary::of_run(&run2.join("slave"));
     let sim = simulate(&scenario, duration, &dir.path().join("sim"));

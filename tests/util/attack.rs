@@ -9,8 +9,6 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-
 use super::proc::{node_args, MASTER, SLAVE};
 use super::{config, Proc};
 
@@ -201,49 +199,42 @@ impl Drop for Relay {
     }
 }
 
-/// The keys of a node's `summary.json` that the attack tests read and `util::summary` has no
-/// accessor for (read as JSON: they are absent from an older build's summaries, which reads as
-/// `None`).
+/// What the attack tests read of a node's `summary.json` besides `util::summary`'s accessors,
+/// from the typed summary.
 #[derive(Debug, Clone)]
-pub struct Extra(Value);
+pub struct Extra(teleop_node::NodeSummary);
 
 impl Extra {
     pub fn of_run(dir: &Path) -> Extra {
-        let path = dir.join("summary.json");
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
-        Extra(serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display())))
+        Extra(teleop_node::NodeSummary::read(&dir.join("summary.json")).unwrap_or_else(|e| panic!("{e}")))
     }
 
-    fn u64(&self, dotted: &str) -> Option<u64> {
-        dotted.split('.').try_fold(&self.0, |v, k| v.get(k)).and_then(Value::as_u64)
-    }
-
-    /// `packets.rejected_by_reason.{reason}` (`None` if the build has no such counter).
+    /// `packets.rejected_by_reason.{reason}` (`None` for a name that is no reason).
     pub fn rejected_by(&self, reason: &str) -> Option<u64> {
-        self.u64(&format!("packets.rejected_by_reason.{reason}"))
+        let r = teleop_node::Reject::ALL.into_iter().find(|r| r.as_str() == reason)?;
+        Some(self.0.tick.packets.rejected_by_reason.get(r))
     }
 
     pub fn peer_sessions_seen(&self) -> u64 {
-        self.u64("packets.peer_sessions_seen").expect("packets.peer_sessions_seen")
+        self.0.tick.packets.peer_sessions_seen
     }
 
     pub fn sent(&self) -> u64 {
-        self.u64("packets.sent").expect("packets.sent")
+        self.0.tick.packets.sent
     }
 
-    pub fn handshake(&self) -> Option<u64> {
-        self.u64("packets.handshake")
+    pub fn handshake(&self) -> u64 {
+        self.0.tick.packets.handshake
     }
 
-    /// `own_state_implausible`: `(tick, joint, field, value)`, or `None` (null, or absent).
+    /// `own_state_implausible`: `(tick, joint, field, value)`, or `None`.
     pub fn own_state_implausible(&self) -> Option<(u64, u64, String, Option<f64>)> {
-        let o = self.0.get("own_state_implausible").filter(|o| !o.is_null())?;
-        let field = o["field"].as_str().expect("field").to_string();
-        Some((o["tick"].as_u64().expect("tick"), o["joint"].as_u64().expect("joint"), field, o["value"].as_f64()))
+        let o = self.0.tick.own_state_implausible?;
+        Some((o.tick, o.joint as u64, o.field.as_str().to_string(), o.value))
     }
 
     pub fn saturated_fraction(&self) -> f64 {
-        self.0["saturated_fraction"].as_f64().expect("saturated_fraction")
+        self.0.tick.saturated_fraction
     }
 }
 

@@ -44,6 +44,7 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
+#[allow(clippy::large_enum_variant)] // parsed once per process
 enum Command {
     /// Run the deterministic in-process simulation of a scenario.
     /// Writes samples.csv, summary.json, positions.png and torques.png into --out.
