@@ -320,7 +320,7 @@ fn actuator_stage_of_a_physical_torque() {
 
 #[test]
 fn side_tick_follows_the_order_of_operations() {
-    // Side::tick = command at t_k, the plant's acceleration under that torque, controller update
+    // Side::step = command at t_k, the plant's acceleration under that torque, controller update
     // with it, then the plant over dt. Replay it by hand.
     let robot = Phantom::default();
     let cfg = PlantConfig {

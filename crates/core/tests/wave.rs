@@ -733,7 +733,7 @@ mod counting {
 #[global_allocator]
 static ALLOCATOR: counting::Counting = counting::Counting;
 
-/// A whole loop tick (look-ups, credits, `outgoing`, `Side::tick`, pushes) of a wave pair in each
+/// A whole loop tick (look-ups, credits, `Side::step`, pushes) of a wave pair in each
 /// rate-gain mode (profile mode on a trace too) and of a P+d pair allocates nothing.
 #[test]
 fn ticks_allocate_nothing() {
