@@ -8,8 +8,12 @@
 //! - Forged timestamps: datagrams with the live session id and huge timestamps, sent to the proxy's
 //!   listening port from the address the proxy takes the master's datagrams from (a relay in
 //!   front of the master; the proxy has no key), used to set the send-time mapping to 0: the
-//!   delay vanished. Now they are refused as implausible and the slave's sample age stays at the
+//!   delay vanished. Now they are implausible, left out of the mapping and forwarded mapped at
+//!   their arrival (the slave refuses them: bad tag), and the slave's sample age stays at the
 //!   profile's delay.
+//! - A master restart with a forger: new sessions used to evict the restarted master's slot and
+//!   a forged datagram to anchor its mapping. Now a session is anchored only by a second of
+//!   datagrams that agree, and a live session is never evicted.
 //! - Strangers: datagrams from any other address used to be forwarded. Now they are refused and
 //!   counted.
 //! - With `--key-file` the proxy refuses whatever does not verify under the key, before reading
@@ -24,7 +28,7 @@ use std::time::{Duration, Instant};
 use crate::util::launch::{fresh_key, Host, NodeSpec, ProxySpec, Run};
 use crate::util::proc::{session_time_s, start_in};
 use crate::util::proxy_counts::ProxyCounts;
-use crate::util::relay::{forged_with_timestamp, timestamp_ns, with_tag_flipped, Relay};
+use crate::util::relay::{forged_with_timestamp, rewritten, session_of, timestamp_ns, with_tag_flipped, Relay};
 use crate::util::summary::norm;
 use crate::util::{
     config, path_str, serial, simulate, NodeSummary, Ports, Proc, ProxySummary, Samples, Trio, TrioOptions,
@@ -134,8 +138,8 @@ fn sample_age_against_profile(slave_dir: &Path, from_s: f64) -> (usize, f64, f64
 /// Forged timestamps: four datagrams with the live session id and huge timestamps (the 5.65 s of the
 /// measured attack, 1000 s ahead, `u64::MAX / 2`, `u64::MAX`), then a zero and a backward (10 s) one, sent
 /// at t = 2.5 s from the address the proxy takes as the master's (the proxy holds no key). The
-/// proxy refuses all six as implausible and forwards none (the slave rejected nothing); the slave's
-/// sample age stays at T_m(t) for the rest of the run, the applied delay within 1 ms of T(t) at
+/// proxy counts all six as implausible and forwards them mapped at their arrival (the slave
+/// refuses them: bad tag); the slave's sample age stays at T_m(t) for the rest of the run, the applied delay within 1 ms of T(t) at
 /// p99, and the slave's RMS tracking error within 0.5 % of the clean in-process simulation (clean
 /// networked runs match it to 0.02 %, through the relay or across two hosts; 25 times that is the
 /// margin).
@@ -179,8 +183,9 @@ fn forged_huge_timestamps_do_not_take_the_delay_away() {
         p99[1],
         100.0 * (got - want) / want
     );
-    // What reached the slave: nothing forged (each would have been rejected, bad tag).
-    assert_eq!(ss.rejected(), 0, "forged datagrams were forwarded to the slave\n{report}");
+    // What reached the slave: the six forged ones, refused there (bad tag).
+    assert_eq!(ss.rejected(), poison.len() as u64, "{report}");
+    assert_eq!(ss.rejected_by("bad_tag"), poison.len() as u64, "{report}");
     // The delay was not taken away: every row's sample age at least T_m less the margin.
     assert!(rows > 1000, "{rows} rows checked");
     assert_eq!(
@@ -200,6 +205,7 @@ fn forged_huge_timestamps_do_not_take_the_delay_away() {
     // And the proxy says why.
     let c = ProxyCounts::of_run(&out.join("proxy"));
     assert_eq!(c.implausible_timestamp(M2S), poison.len() as u64, "{report}");
+    assert_eq!(c.untracked_session(M2S), 0, "{report}");
     assert_eq!((c.refused_source(M2S), c.bad_tag(M2S), c.implausible_timestamp(S2M)), (0, 0, 0), "{report}");
 }
 
@@ -312,4 +318,177 @@ fn a_proxy_with_the_key_refuses_what_does_not_verify() {
         assert!(ps.applied_minus_profile_p50_us(d) <= 1000.0, "{d}\n{report}");
     }
     assert!(c.received(M2S) >= ps.forwarded(M2S) + forged.len() as u64, "{report}");
+}
+
+/// One `packets.csv` row: direction, sequence, arrival and release (s, proxy clock).
+struct PacketRow {
+    m2s: bool,
+    seq: i64,
+    arrival_s: f64,
+    release_s: f64,
+}
+
+fn packet_rows(proxy_dir: &Path) -> Vec<PacketRow> {
+    let path = proxy_dir.join("packets.csv");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    let (dir, seq, arrival, release) = (col("direction"), col("seq"), col("arrival_s"), col("actual_release_s"));
+    lines
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().unwrap_or(f64::NAN);
+            PacketRow {
+                m2s: f[dir] == "m2s",
+                seq: f[seq].parse().unwrap_or(-1),
+                arrival_s: num(arrival),
+                release_s: num(release),
+            }
+        })
+        .collect()
+}
+
+/// What the forger of [`a_master_restart_does_not_let_a_forger_steer_the_send_time_map`] did per
+/// master session (session time, s).
+#[derive(Debug, Default, Clone)]
+struct Forgery {
+    session: u64,
+    last_s: f64,
+    genuine: u64,
+    /// When the forgeries began (the session's 4th datagram), if they did.
+    attack_from_s: Option<f64>,
+    forged: u64,
+}
+
+/// Sequences of the forged datagrams start here (genuine ones are far below), so that
+/// `packets.csv` tells them apart.
+const FORGED_SEQ: u64 = 1 << 40;
+
+/// A master restart and a forger on a keyless proxy (authenticated nodes, `--delay-m2s
+/// const:0.1`): three master sessions one after the other through a relay the proxy takes for
+/// the master. From the fourth datagram of the second and the third session on, after each
+/// genuine datagram the forger sends from the master's address one datagram of a brand-new
+/// random session and one of the live session (its id is in clear) with a timestamp 0.5 s
+/// ahead (second session) or 3 s ahead (third). Every genuine datagram is forwarded (none
+/// refused), and held for the profile's 0.1 s: the median hold within 1 ms of it, at least 95 %
+/// of them held at least 0.1 s less the 20 ms PROTOCOL.md allows at once and 1 ms (a
+/// hypervisor stall of the master between stamping and sending shortens a hold legitimately, so
+/// no bound holds for every datagram). The slave takes the third session and ends tracking.
+///
+/// The proxy before the session table of probation: the new sessions evicted the restarted
+/// one's slot (the younger one, the replaced session still holding the other), the forged
+/// datagram became its first, and anchored its window: every genuine datagram of the second
+/// session was released at once, and every one of the third was refused
+/// (`implausible_timestamp`), the slave safe.
+#[test]
+fn a_master_restart_does_not_let_a_forger_steer_the_send_time_map() {
+    use std::sync::{Arc, Mutex};
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path();
+    let ports = Ports::free();
+    let log: Arc<Mutex<Vec<Forgery>>> = Arc::default();
+    let run_start = start_in(600);
+    let hook: crate::util::relay::MasterHook = {
+        let log = log.clone();
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        Box::new(move |bytes, socket, proxy| {
+            let now = session_time_s(run_start);
+            let session = session_of(bytes);
+            let mut log = log.lock().expect("lock");
+            if log.last().is_none_or(|f| f.session != session) {
+                log.push(Forgery { session, ..Default::default() });
+            }
+            let index = log.len() - 1;
+            let f = log.last_mut().expect("one");
+            f.genuine += 1;
+            f.last_s = now;
+            let lead_ns = match index {
+                1 => 500_000_000,
+                2 => 3_000_000_000,
+                _ => return,
+            };
+            if f.genuine < 4 {
+                return;
+            }
+            f.attack_from_s.get_or_insert(now);
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let ts = timestamp_ns(bytes);
+            let k = FORGED_SEQ + f.forged;
+            let _ = socket.send_to(&rewritten(bytes, rng | 1, k, ts), proxy);
+            let _ = socket.send_to(&rewritten(bytes, session, k + 1, ts + lead_ns), proxy);
+            f.forged += 2;
+        })
+    };
+    let relay = crate::util::relay::Relay::with_hook(ports.master, ports.proxy_m, Some(hook));
+    let key = path_str(&fresh_key(out));
+    let key_flags = ["--key-file", key.as_str()];
+    let scenario = config("comparison");
+    let slave_end = 8.0;
+    let run = Run { scenario: &scenario, out, duration: slave_end, start_ms: run_start };
+    let mut proxy = run.proxy(
+        Host::Local,
+        &ProxySpec {
+            listen_master: ports.proxy_m,
+            listen_slave: ports.proxy_s,
+            master: relay.addr(),
+            slave: ports.slave,
+            extra: &["--delay-m2s", "const:0.1"],
+        },
+    );
+    let mut slave = run.slave(
+        Host::Local,
+        &NodeSpec { bind: ports.slave, peer: ports.proxy_s, accept_from: None, cpu: 1, extra: &key_flags },
+    );
+    // Three master sessions: 2.5 s, 2.5 s, then to past the slave's end.
+    for (i, duration) in [2.5, 2.5, 3.0].into_iter().enumerate() {
+        let start_ms = if i == 0 { run_start } else { start_in(100) };
+        let m = Run { scenario: &scenario, out, duration, start_ms };
+        let dir = format!("master{}", i + 1);
+        let args = NodeSpec { bind: ports.master, peer: relay.addr(), accept_from: None, cpu: 0, extra: &key_flags };
+        m.master_into(Host::Local, &dir, &args).expect_exit_0(30);
+    }
+    slave.expect_exit_0(30);
+    std::thread::sleep(Duration::from_millis(700));
+    proxy.signal(libc::SIGTERM);
+    proxy.expect_exit_0(10);
+    drop(relay);
+
+    let log = log.lock().expect("lock").clone();
+    let ss = NodeSummary::of_run(&out.join("slave"));
+    let ps = ProxySummary::of_run(&out.join("proxy"));
+    let report = format!("forgeries {log:?}\nslave {ss}\nproxy {ps}");
+    assert_eq!(log.len(), 3, "three master sessions\n{report}");
+    let rows = packet_rows(&out.join("proxy"));
+    for k in [1, 2] {
+        let from = log[k].attack_from_s.expect("attacked") + 0.05;
+        let to = log[k].last_s.min(slave_end) - 0.05;
+        let mut holds: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.m2s && (0..FORGED_SEQ as i64).contains(&r.seq))
+            .filter(|r| (from..to).contains(&r.arrival_s))
+            .map(|r| r.release_s - r.arrival_s)
+            .collect();
+        holds.sort_by(f64::total_cmp);
+        let expected = (to - from) * 500.0;
+        let median = holds.get(holds.len() / 2).copied().unwrap_or(f64::NAN);
+        let short = holds.iter().filter(|&&h| h < 0.1 - 0.021).count();
+        eprintln!(
+            "ATTACK restart + forger, session {}: {} genuine datagrams forwarded of ~{expected:.0}, hold median {:.4} s, {short} held less than 79 ms, {} forged",
+            k + 1,
+            holds.len(),
+            median,
+            log[k].forged
+        );
+        assert!(holds.len() as f64 >= 0.9 * expected, "session {}: genuine datagrams refused\n{report}", k + 1);
+        assert!((median - 0.1).abs() <= 0.001, "session {}: median hold {median} s\n{report}", k + 1);
+        assert!(short as f64 <= 0.05 * holds.len() as f64, "session {}: {short} short holds\n{report}", k + 1);
+    }
+    assert_eq!(ss.final_link_state(), "tracking", "{report}");
+    assert_eq!(ss.peer_sessions_seen(), 3, "{report}");
+    // Every forgery of the second session was forwarded and refused by the slave (bad tag).
+    assert!(ss.rejected_by("bad_tag") >= log[1].forged, "{report}");
 }

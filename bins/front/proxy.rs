@@ -34,12 +34,14 @@ pub fn run(args: ProxyArgs) -> Result<(), Failure> {
     })?;
     for (d, x) in [("master_to_slave", &s.master_to_slave), ("slave_to_master", &s.slave_to_master)] {
         println!(
-            "delay-proxy {d}: received {} forwarded {} dropped {} | refused: source {} tag {} timestamp {} | release error p50 {} us p99 {} us | applied-profile p99 {} us",
+            "delay-proxy {d}: received {} forwarded {} dropped {} | refused: source {} tag {} header {} | mapped at arrival {} (implausible timestamp {}) | release error p50 {} us p99 {} us | applied-profile p99 {} us",
             x.received,
             x.forwarded,
             x.dropped_by_impairment,
             x.refused_source,
             x.bad_tag,
+            x.unparsed_header,
+            x.mapped_on_arrival,
             x.implausible_timestamp,
             x.release_error_us.p50,
             x.release_error_us.p99,

@@ -93,6 +93,12 @@ impl Run<'_> {
         host.spawn("master", MASTER, self.node_args("master", n), &self.out.join("master.log"))
     }
 
+    /// Start a master on `host` writing into `out/dir` (log `out/dir.log`): one of several
+    /// master sessions of a run.
+    pub fn master_into(&self, host: Host, dir: &str, n: &NodeSpec) -> Proc {
+        host.spawn("master", MASTER, self.node_args(dir, n), &self.out.join(format!("{dir}.log")))
+    }
+
     fn node_args(&self, dir: &str, n: &NodeSpec) -> Vec<String> {
         let mut a =
             node_args(self.scenario, n.bind, n.peer, &self.out.join(dir), self.duration, self.start_ms, n.cpu, &[]);

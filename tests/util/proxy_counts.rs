@@ -38,10 +38,16 @@ impl ProxyCounts {
         self.direction(dir).bad_tag
     }
 
-    /// Refused for a timestamp no real clock could produce.
+    /// Forwarded mapped at arrival for a timestamp no real clock could produce.
     #[track_caller]
     pub fn implausible_timestamp(&self, dir: &str) -> u64 {
         self.direction(dir).implausible_timestamp
+    }
+
+    /// Forwarded mapped at arrival: its session was not tracked (both slots held by live ones).
+    #[track_caller]
+    pub fn untracked_session(&self, dir: &str) -> u64 {
+        self.direction(dir).untracked_session
     }
 
     #[track_caller]

@@ -12,6 +12,10 @@ use std::time::Duration;
 
 use teleop_wire::{decode, encode_authenticated, peek_header, Key, MAX_DATAGRAM};
 
+/// What the relay's hook sees after forwarding each datagram from the master: the datagram and
+/// the relay's socket with the proxy's address, to send more from the master's address.
+pub type MasterHook = Box<dyn FnMut(&[u8], &UdpSocket, SocketAddr) + Send>;
+
 /// Relays the master's datagrams to the proxy and the proxy's back to the master, from one
 /// socket: the address the proxy is given as `--master`. Keeps the newest datagram from the
 /// master.
@@ -27,6 +31,11 @@ pub struct Relay {
 impl Relay {
     /// A relay on a free port of 127.0.0.1 between `master` and the proxy's `proxy` socket.
     pub fn start(master: SocketAddr, proxy: SocketAddr) -> Relay {
+        Relay::with_hook(master, proxy, None)
+    }
+
+    /// [`Relay::start`], calling `hook` after forwarding each datagram from the master.
+    pub fn with_hook(master: SocketAddr, proxy: SocketAddr, mut hook: Option<MasterHook>) -> Relay {
         let socket = UdpSocket::bind("127.0.0.1:0").expect("relay socket");
         socket.set_read_timeout(Some(Duration::from_millis(20))).expect("timeout");
         let newest: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
@@ -40,6 +49,9 @@ impl Relay {
                     if from == master {
                         let _ = socket.send_to(&buf[..n], proxy);
                         *newest.lock().expect("lock") = Some(buf[..n].to_vec());
+                        if let Some(h) = hook.as_mut() {
+                            h(&buf[..n], &socket, proxy);
+                        }
                     } else if from == proxy {
                         let _ = socket.send_to(&buf[..n], master);
                     }
@@ -87,6 +99,22 @@ pub fn forged_with_timestamp(genuine: &[u8], timestamp_ns: u64) -> Vec<u8> {
     let mut buf = [0u8; MAX_DATAGRAM];
     let n = encode_authenticated(&m, &Key::new([0xa5; 32]), &mut buf).expect("fits");
     buf[..n].to_vec()
+}
+
+/// The session id (bytes 8..16) of a datagram.
+pub fn session_of(datagram: &[u8]) -> u64 {
+    peek_header(datagram).expect("a datagram with a header").session_id
+}
+
+/// `genuine` with its session id, sequence and timestamp (bytes 8..32, at the same offsets in
+/// every protocol version) replaced, the rest (a tag included) unchanged: what anyone who sees
+/// the datagrams can make without the key.
+pub fn rewritten(genuine: &[u8], session: u64, sequence: u64, timestamp_ns: u64) -> Vec<u8> {
+    let mut d = genuine.to_vec();
+    d[8..16].copy_from_slice(&session.to_le_bytes());
+    d[16..24].copy_from_slice(&sequence.to_le_bytes());
+    d[24..32].copy_from_slice(&timestamp_ns.to_le_bytes());
+    d
 }
 
 /// `genuine` with the last bit of its tag (its last byte) flipped.

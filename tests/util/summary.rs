@@ -162,6 +162,11 @@ impl NodeSummary {
         self.tick().packets.rejected
     }
 
+    /// Peer sessions adopted (the first, and one per peer restart).
+    pub fn peer_sessions_seen(&self) -> u64 {
+        self.tick().packets.peer_sessions_seen
+    }
+
     /// Datagrams heard before a peer session was adopted, from one not yet proved.
     pub fn handshake(&self) -> u64 {
         self.tick().packets.handshake

@@ -543,14 +543,17 @@ fn report(dir: &Path) -> Result<String, Failure> {
     match &proxy {
         Loaded::Read(p) => {
             let _ = writeln!(t, "{:<34} {:>26} {:>26}", "delay proxy", "master->slave", "slave->master");
-            let prows: [Row<DirectionSummary>; 12] = [
+            let prows: [Row<DirectionSummary>; 15] = [
                 ("received", |d| d.received.to_string()),
                 ("forwarded", |d| d.forwarded.to_string()),
                 ("dropped by impairment", |d| d.dropped_by_impairment.to_string()),
                 ("refused: source (not its node)", |d| d.refused_source.to_string()),
                 ("refused: bad_tag", |d| d.bad_tag.to_string()),
-                ("refused: implausible_timestamp", |d| d.implausible_timestamp.to_string()),
-                ("header not parsed (forwarded)", |d| d.unparsed_header.to_string()),
+                ("refused: unparsed_header", |d| d.unparsed_header.to_string()),
+                ("mapped at arrival", |d| d.mapped_on_arrival.to_string()),
+                ("  session in probation", |d| d.probation.to_string()),
+                ("  session untracked", |d| d.untracked_session.to_string()),
+                ("  implausible_timestamp", |d| d.implausible_timestamp.to_string()),
                 ("send errors", |d| d.send_errors.to_string()),
                 ("release error p50 (us)", |d| num(d.release_error_us.p50)),
                 ("release error p99 (us)", |d| num(d.release_error_us.p99)),

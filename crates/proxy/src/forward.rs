@@ -6,14 +6,13 @@
 //! - [`Forwarder::handle`] takes a datagram, where it came from and the instant it arrived. In
 //!   this order, each step refusing what fails it (counted, nothing else read or changed): the
 //!   source must be the direction's node ([`Refusal::Source`]); with a key the datagram must
-//!   verify under it ([`Refusal::BadTag`], `teleop_wire::decode_authenticated`); it peeks the
-//!   header and maps the sender's timestamp onto the proxy's clock ([`SendTimeMap`]), refusing
-//!   timestamps no real clock could produce ([`Refusal::ImplausibleTimestamp`]); then it applies
-//!   the direction's [`ImpairmentRule`] (which draws only for datagrams that got this far) and
+//!   verify under it ([`Refusal::BadTag`], `teleop_wire::decode_authenticated`); without a key
+//!   its header must be readable ([`Refusal::UnparsedHeader`]: what the proxy cannot time it
+//!   cannot delay as promised). Then it maps the sender's timestamp onto the proxy's clock
+//!   ([`SendTimeMap`]: by the session's estimate, or at arrival, never refused), applies the
+//!   direction's [`ImpairmentRule`] (which draws only for datagrams that got this far) and
 //!   queues the copies for release at `release_time_ns(T, t_send, arrival) + jitter` (ns: exact
-//!   for a constant delay, else `ceil(release_time(..)) max arrival`). Without a key a datagram
-//!   whose header cannot be read is forwarded anyway, as if sent on arrival (judging it is the
-//!   nodes' business).
+//!   for a constant delay, else `ceil(release_time(..)) max arrival`).
 //! - [`Forwarder::poll_timeout`] is the next release instant; [`Forwarder::poll_release`] hands
 //!   out the earliest datagram due (release time, then arrival order, across both directions).
 //! - [`Forwarder::on_sent`] / [`Forwarder::on_send_failed`] record what became of a release: the
@@ -34,15 +33,12 @@ use teleop_rt::Histogram;
 use teleop_wire::{decode_authenticated, peek_header, Key, MAX_DATAGRAM};
 
 use crate::impair::{ImpairmentRule, Impairments, Verdict};
-pub use crate::send_time::SendTimeMap;
+pub use crate::send_time::{Mapped, MappedBy, SendTimeMap};
 use crate::summary::DirectionSummary;
 
 /// Slots reserved in the release queue up front: enough for 0.6 s of both directions at 500 Hz
 /// with every datagram duplicated, several times over.
 pub const QUEUE_CAPACITY: usize = 8192;
-
-/// The sequence number reported for a datagram whose header could not be read.
-pub const UNPARSED_SEQ: u64 = u64::MAX;
 
 /// A direction through the proxy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -81,11 +77,11 @@ impl Direction {
 #[derive(Debug, Clone, Copy)]
 pub struct Release {
     pub direction: Direction,
-    /// The header's sequence number, [`UNPARSED_SEQ`] if the header could not be read.
+    /// The header's sequence number.
     pub seq: u64,
     /// When it arrived (ns, proxy clock).
     pub arrival_ns: u64,
-    /// When it was sent, mapped onto the proxy clock (ns); the arrival if the header was unread.
+    /// When it was sent, mapped onto the proxy clock (ns).
     pub t_send_ns: u64,
     /// When it is to be released (ns, proxy clock).
     pub release_ns: u64,
@@ -109,14 +105,33 @@ pub struct IngressCounts {
     pub dropped: u64,
     /// Datagrams queued twice.
     pub duplicated: u64,
-    /// Datagrams whose header could not be read (forwarded anyway, without a key).
+    /// Refused: without a key, a header that could not be read ([`Refusal::UnparsedHeader`]).
     pub unparsed: u64,
     /// Refused: from another address than the direction's node ([`Refusal::Source`]).
     pub refused_source: u64,
     /// Refused: did not verify under the key ([`Refusal::BadTag`]).
     pub bad_tag: u64,
-    /// Refused: a timestamp no real clock could produce ([`Refusal::ImplausibleTimestamp`]).
+    /// Mapped at arrival, for any reason ([`MappedBy`] other than the estimate).
+    pub mapped_on_arrival: u64,
+    /// Of those, because its session was in probation.
+    pub probation: u64,
+    /// Of those, because its session was not tracked (both slots held by live sessions).
+    pub untracked_session: u64,
+    /// Of those, because its timestamp was implausible (not admitted to the estimate).
     pub implausible_timestamp: u64,
+}
+
+impl IngressCounts {
+    fn mapped(&mut self, by: MappedBy) {
+        let counter = match by {
+            MappedBy::Estimate => return,
+            MappedBy::Probation => &mut self.probation,
+            MappedBy::Untracked => &mut self.untracked_session,
+            MappedBy::Implausible => &mut self.implausible_timestamp,
+        };
+        *counter += 1;
+        self.mapped_on_arrival += 1;
+    }
 }
 
 /// Why an [`Ingress`] refused a datagram. A refused datagram is not forwarded and changes no
@@ -129,20 +144,21 @@ pub enum Refusal {
     /// A key is configured and the datagram does not verify under it: any error of
     /// `teleop_wire::decode_authenticated` (no tag, a wrong tag, or not a datagram at all).
     BadTag = 1,
-    /// Its timestamp is one no real clock could produce ([`crate::send_time`]'s rules).
-    ImplausibleTimestamp = 2,
+    /// No key is configured and its header cannot be read (shorter than a header, or without
+    /// the magic): the proxy cannot time it.
+    UnparsedHeader = 2,
 }
 
 impl Refusal {
     /// Every reason, in counter order.
-    pub const ALL: [Refusal; 3] = [Refusal::Source, Refusal::BadTag, Refusal::ImplausibleTimestamp];
+    pub const ALL: [Refusal; 3] = [Refusal::Source, Refusal::BadTag, Refusal::UnparsedHeader];
 
     /// The counter's name in `summary.json`.
     pub fn as_str(self) -> &'static str {
         match self {
             Refusal::Source => "refused_source",
             Refusal::BadTag => "bad_tag",
-            Refusal::ImplausibleTimestamp => "implausible_timestamp",
+            Refusal::UnparsedHeader => "unparsed_header",
         }
     }
 }
@@ -171,6 +187,8 @@ fn is_from(from: SocketAddr, node: SocketAddr) -> bool {
 pub struct Admitted {
     pub release: Release,
     pub copies: u8,
+    /// How its send time was found.
+    pub mapped_by: MappedBy,
 }
 
 /// One direction's receiving side: the accepted source, the key, the send-time mapping, the
@@ -223,16 +241,12 @@ impl Ingress {
         if self.key.as_ref().is_some_and(|key| decode_authenticated(bytes, key).is_err()) {
             return self.refuse(Refusal::BadTag);
         }
-        let (seq, t_send_ns) = match peek_header(bytes) {
-            Some(h) => match self.map.t_send_ns(h.session_id, h.timestamp_ns, arrival_ns) {
-                Some(t) => (h.sequence, t),
-                None => return self.refuse(Refusal::ImplausibleTimestamp),
-            },
-            None => {
-                self.counts.unparsed += 1;
-                (UNPARSED_SEQ, arrival_ns)
-            }
+        let Some(h) = peek_header(bytes) else {
+            return self.refuse(Refusal::UnparsedHeader);
         };
+        let mapped = self.map.map(h.session_id, h.timestamp_ns, arrival_ns);
+        self.counts.mapped(mapped.by);
+        let (seq, t_send_ns) = (h.sequence, mapped.t_send_ns);
         let (copies, extra_ns) = match self.rule.on_datagram() {
             Verdict::Drop => {
                 self.counts.dropped += 1;
@@ -252,14 +266,14 @@ impl Ingress {
         };
         release.bytes[..bytes.len()].copy_from_slice(bytes);
         self.counts.duplicated += u64::from(copies > 1);
-        Ingested::Admitted(Admitted { release, copies })
+        Ingested::Admitted(Admitted { release, copies, mapped_by: mapped.by })
     }
 
     fn refuse(&mut self, why: Refusal) -> Ingested {
         let counter = match why {
             Refusal::Source => &mut self.counts.refused_source,
             Refusal::BadTag => &mut self.counts.bad_tag,
-            Refusal::ImplausibleTimestamp => &mut self.counts.implausible_timestamp,
+            Refusal::UnparsedHeader => &mut self.counts.unparsed,
         };
         *counter += 1;
         Ingested::Refused(why)
@@ -358,7 +372,7 @@ pub struct PacketLog {
 pub enum PacketValue {
     /// The direction's name (`m2s`, `s2m`): the recording's channel.
     Direction,
-    /// The datagram's sequence (`-1` for an unparsed header).
+    /// The datagram's sequence.
     Sequence,
     /// A time on the session clock, from ns, written in seconds with 9 decimals.
     Seconds(fn(&PacketLog) -> u64),

@@ -49,7 +49,7 @@ use teleop_wire::{Key, MAX_DATAGRAM};
 
 pub use forward::{
     Admitted, Direction, DirectionSettings, Egress, EgressStats, Forwarder, Handled, Ingested, Ingress, IngressCounts,
-    PacketLog, Parts, Refusal, Release, ReleaseQueue,
+    MappedBy, PacketLog, Parts, Refusal, Release, ReleaseQueue,
 };
 pub use impair::{ImpairmentRule, Impairments, Verdict};
 pub use send_time::SendTimeMap;
@@ -252,9 +252,8 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<ProxySummary, Pr
 ///
 /// The instant is the kernel's receive stamp ([`rxstamp`]) where the socket gives one, so a
 /// backlog read late (the thread stalled or busy starting up) keeps its real arrival times: read
-/// with one late instant, the first datagram of a session looked tens of milliseconds slow and
-/// the send-time map then refused the genuine ones after it as a clock running ahead, for the
-/// second until its resync (1 002 datagrams in a 1 kHz run whose first 21 were read together at
+/// with one late instant, a datagram looks that much slower than it was, and the send-time map
+/// takes the backlog for a contradiction (a 1 kHz run's first 21 datagrams were read together at
 /// 21 ms). Arrivals stay in time order, as the map expects.
 fn receive(
     mut ingress: Ingress,
@@ -276,7 +275,12 @@ fn receive(
         let arrival_ns = rxstamp::arrival_ns(read_ns, realtime, stamp).max(last_arrival_ns);
         last_arrival_ns = arrival_ns;
         match ingress.handle(arrival_ns, from, &buf[..len]) {
-            Ingested::Admitted(admitted) => shared.push(&admitted),
+            Ingested::Admitted(admitted) => {
+                if admitted.mapped_by == MappedBy::Implausible {
+                    refusals.note_implausible(from, arrival_ns);
+                }
+                shared.push(&admitted);
+            }
             Ingested::Dropped => {}
             Ingested::Refused(why) => refusals.note(why, from, arrival_ns),
         }
@@ -288,23 +292,33 @@ fn receive(
 /// How often a receiver logs what it refused, at most.
 const REFUSAL_LOG_INTERVAL_NS: u64 = 1_000_000_000;
 
-/// The refusals of one direction, logged at most once per [`REFUSAL_LOG_INTERVAL_NS`]: the first
-/// at once, then what came since, with the last source seen.
+/// The refusals of one direction, and the datagrams forwarded with an implausible timestamp
+/// (mapped at arrival), logged at most once per [`REFUSAL_LOG_INTERVAL_NS`]: the first at once,
+/// then what came since, with the last source seen.
 #[derive(Debug)]
 struct RefusalLog {
     direction: Direction,
     last_log_ns: Option<u64>,
-    since: [u64; 3],
+    /// Per [`Refusal`], then the implausible timestamps.
+    since: [u64; 4],
     last_from: Option<SocketAddr>,
 }
 
 impl RefusalLog {
     fn new(direction: Direction) -> Self {
-        RefusalLog { direction, last_log_ns: None, since: [0; 3], last_from: None }
+        RefusalLog { direction, last_log_ns: None, since: [0; 4], last_from: None }
     }
 
     fn note(&mut self, why: Refusal, from: SocketAddr, now_ns: u64) {
-        self.since[why as usize] += 1;
+        self.count(why as usize, from, now_ns);
+    }
+
+    fn note_implausible(&mut self, from: SocketAddr, now_ns: u64) {
+        self.count(3, from, now_ns);
+    }
+
+    fn count(&mut self, i: usize, from: SocketAddr, now_ns: u64) {
+        self.since[i] += 1;
         self.last_from = Some(from);
         if self.last_log_ns.is_none_or(|t| now_ns.saturating_sub(t) >= REFUSAL_LOG_INTERVAL_NS) {
             self.flush();
@@ -316,17 +330,18 @@ impl RefusalLog {
         if self.since.iter().all(|n| *n == 0) {
             return;
         }
-        let [source, tag, timestamp] = self.since;
+        let [source, tag, unparsed, timestamp] = self.since;
         let from = self.last_from.map_or_else(String::new, |a| a.to_string());
         tracing::warn!(
             direction = self.direction.as_str(),
             refused_source = source,
             bad_tag = tag,
+            unparsed_header = unparsed,
             implausible_timestamp = timestamp,
             last_from = %from,
-            "delay proxy refused datagrams (not forwarded)"
+            "delay proxy refused datagrams (not forwarded), or forwarded them mapped at arrival (implausible_timestamp)"
         );
-        self.since = [0; 3];
+        self.since = [0; 4];
     }
 }
 

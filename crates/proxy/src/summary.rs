@@ -13,7 +13,7 @@ use crate::forward::{EgressStats, IngressCounts};
 use crate::impair::Impairments;
 
 /// The version of [`ProxySummary`]'s layout; bumped when a key changes meaning or goes away.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Which process wrote a summary: always `"proxy"` here.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,14 +84,22 @@ pub struct DirectionSummary {
     pub received: u64,
     pub dropped_by_impairment: u64,
     pub duplicated_by_impairment: u64,
-    /// Datagrams whose header could not be read (forwarded anyway, as if sent on arrival; with a
-    /// key they are `bad_tag`).
+    /// Refused: without a key, a header that could not be read (with a key such datagrams are
+    /// `bad_tag`).
     pub unparsed_header: u64,
     /// Refused: from another address than the direction's node (counted in `received`).
     pub refused_source: u64,
     /// Refused: did not verify under the proxy's key (only with `--key-file`).
     pub bad_tag: u64,
-    /// Refused: a timestamp no real clock could produce (see PROTOCOL.md, the delay proxy).
+    /// Forwarded with the send time taken at arrival instead of the session's estimate, for any
+    /// of the three reasons below (see PROTOCOL.md, the delay proxy's send-time mapping).
+    pub mapped_on_arrival: u64,
+    /// Of those: the session was in probation (its first second, or its samples contradicted
+    /// each other).
+    pub probation: u64,
+    /// Of those: the session was not tracked (both slots held by live sessions).
+    pub untracked_session: u64,
+    /// Of those: a timestamp no real clock could produce (not admitted to the estimate).
     pub implausible_timestamp: u64,
     pub forwarded: u64,
     pub send_errors: u64,
@@ -113,6 +121,9 @@ impl DirectionSummary {
             unparsed_header: counts.unparsed,
             refused_source: counts.refused_source,
             bad_tag: counts.bad_tag,
+            mapped_on_arrival: counts.mapped_on_arrival,
+            probation: counts.probation,
+            untracked_session: counts.untracked_session,
             implausible_timestamp: counts.implausible_timestamp,
             forwarded: stats.forwarded,
             send_errors: stats.send_errors,
@@ -155,6 +166,9 @@ mod tests {
             unparsed_header: k,
             refused_source: 10 + k,
             bad_tag: 20 + k,
+            mapped_on_arrival: 600 + k,
+            probation: 500,
+            untracked_session: 96,
             implausible_timestamp: 4 + k,
             forwarded: 953,
             send_errors: 0,
@@ -206,7 +220,7 @@ mod tests {
         let s = sample();
         let v = serde_json::to_value(&s).expect("serializes");
         // The paths the readers use.
-        assert_eq!(v.pointer("/schema_version"), Some(&serde_json::json!(1)));
+        assert_eq!(v.pointer("/schema_version"), Some(&serde_json::json!(SCHEMA_VERSION)));
         assert_eq!(v.pointer("/role"), Some(&serde_json::json!("proxy")));
         assert_eq!(v.pointer("/master_to_slave/dropped_by_impairment"), Some(&serde_json::json!(50)));
         assert_eq!(v.pointer("/master_to_slave/forwarded"), Some(&serde_json::json!(953)));
@@ -265,11 +279,14 @@ mod tests {
                 "duplicated_by_impairment",
                 "forwarded",
                 "implausible_timestamp",
+                "mapped_on_arrival",
+                "probation",
                 "received",
                 "refused_source",
                 "release_error_us",
                 "send_errors",
                 "unparsed_header",
+                "untracked_session",
             ]
         );
         assert_eq!(keys(&v["master_to_slave"]["release_error_us"]), ["count", "max", "p50", "p99", "p999"]);
@@ -291,15 +308,15 @@ mod tests {
         assert_eq!(ProxySummary::read(&path).expect("reads"), s);
         // Another version is reported as such, even when the rest no longer parses.
         let mut v = serde_json::to_value(&s).expect("serializes");
-        v["schema_version"] = serde_json::json!(2);
+        v["schema_version"] = serde_json::json!(1);
         v.as_object_mut().expect("map").remove("master_to_slave");
         std::fs::write(&path, v.to_string()).expect("writes");
-        let e = ProxySummary::read(&path).expect_err("version 2");
-        assert!(matches!(e, SummaryError::Version { found: 2, .. }), "{e}");
-        assert!(e.to_string().starts_with(&format!("{}: proxy summary schema version 2", path.display())), "{e}");
+        let e = ProxySummary::read(&path).expect_err("version 1");
+        assert!(matches!(e, SummaryError::Version { found: 1, .. }), "{e}");
+        assert!(e.to_string().starts_with(&format!("{}: proxy summary schema version 1", path.display())), "{e}");
         std::fs::write(&path, "{\"role\": \"proxy\"}").expect("writes");
         assert!(matches!(ProxySummary::read(&path), Err(SummaryError::NoVersion { .. })));
-        std::fs::write(&path, "{\"schema_version\": 1}").expect("writes");
+        std::fs::write(&path, format!("{{\"schema_version\": {SCHEMA_VERSION}}}")).expect("writes");
         let e = ProxySummary::read(&path).expect_err("no fields");
         assert!(matches!(e, SummaryError::Parse { .. }), "{e}");
         assert!(e.to_string().contains("not a proxy summary"), "{e}");

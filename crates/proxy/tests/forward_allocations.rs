@@ -91,8 +91,8 @@ fn forwarding_allocates_nothing_after_warm_up() {
                 .enumerate()
         {
             let arrival = now + 40_000 + (k % 7) * 5_000;
-            // Every 100th datagram from a stranger, every 100th (another) with a forged tag, every
-            // 100th (another) 10 s ahead: refused.
+            // Every 100th datagram from a stranger, every 100th (another) with a forged tag:
+            // refused; every 100th (another) 10 s ahead: mapped at arrival.
             let (from, ts, forged) = match k % 100 {
                 97 => (stranger, now, false),
                 98 => (from, now, true),
@@ -106,7 +106,7 @@ fn forwarding_allocates_nothing_after_warm_up() {
             }
             let h = counted(|| f.handle(arrival, dir, from, &bufs[i][..lens[i]]));
             if let Handled::Refused(why) = h {
-                assert!(k % 100 >= 97, "datagram {k}: {why:?}");
+                assert!(k % 100 == 97 || k % 100 == 98, "datagram {k}: {why:?}");
                 assert!(Refusal::ALL.contains(&why));
                 refused += 1;
             }
@@ -123,6 +123,6 @@ fn forwarding_allocates_nothing_after_warm_up() {
         });
     }
     assert!(released > 20_000, "{released} released");
-    assert_eq!(refused, 2 * 3 * (warm_up + 10_000) / 100, "refused: a stranger, a forged tag, a timestamp");
+    assert_eq!(refused, 2 * 2 * (warm_up + 10_000) / 100, "refused: a stranger, a forged tag");
     assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0, "allocations after warm-up");
 }

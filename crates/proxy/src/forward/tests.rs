@@ -2,10 +2,11 @@
 
 use super::*;
 use teleop_core::delay::Trace;
-use teleop_wire::{encode, encode_authenticated, Kind, StateMessage};
+use teleop_wire::{encode, encode_authenticated, Kind, StateMessage, HEADER_LEN};
 
 const MS: u64 = 1_000_000;
 const US: u64 = 1_000;
+const S_NS: u64 = 1_000_000_000;
 
 /// What the proxy's rounding, `ceil(r * 1e9)` with `r` in seconds, can add to an instant: a
 /// release due on arrival (`r = arrival_ns * 1e-9`) may come out 1 ns after it (the float round
@@ -136,7 +137,11 @@ fn constant_delay_releases_at_arrival_plus_delay() {
         let late = r.release_ns - (r.arrival_ns + 50 * MS);
         assert!(late <= 2, "seq {} released {late} ns after arrival + delay", r.seq);
     }
-    assert_eq!(f.counts(M2S), IngressCounts { received: 500, ..Default::default() });
+    // All within the session's first second: its probation, mapped at arrival.
+    assert_eq!(
+        f.counts(M2S),
+        IngressCounts { received: 500, mapped_on_arrival: 500, probation: 500, ..Default::default() }
+    );
     assert_eq!(f.stats(M2S).forwarded, 500);
 }
 
@@ -154,10 +159,14 @@ fn releases_follow_the_rule_for_the_papers_profiles() {
         let mut rs: Vec<&Release> = out.iter().filter(|r| r.direction == dir).collect();
         rs.sort_by_key(|r| r.seq);
         let mut min_offset = u64::MAX;
+        let probation_end = rs[0].arrival_ns + crate::send_time::PROBATION_NS;
         for r in rs {
             let sent = first + r.seq * 2 * MS;
             min_offset = min_offset.min(r.arrival_ns - sent);
-            assert_eq!(r.t_send_ns, sent + min_offset, "{dir:?} seq {}: send time mapped", r.seq);
+            // The first second (the probation) at arrival; then the smallest latency of the
+            // window, which is the smallest so far (30 us comes every 50 datagrams).
+            let want = if r.arrival_ns <= probation_end { r.arrival_ns } else { sent + min_offset };
+            assert_eq!(r.t_send_ns, want, "{dir:?} seq {}: send time mapped", r.seq);
             assert_eq!(r.release_ns, rule_ns(profile, r.t_send_ns, r.arrival_ns), "{dir:?} seq {}", r.seq);
             // The rule itself: r >= arrival, r - T(r) >= t_send, and nothing 3 ns earlier would do.
             let (rel, t_send) = (r.release_ns as f64 * 1e-9, r.t_send_ns as f64 * 1e-9);
@@ -261,15 +270,22 @@ fn the_forwarder_maps_send_times_per_session_and_direction() {
         assert!(r.release_ns.abs_diff(r.t_send_ns + 100 * MS) <= 2);
         r.t_send_ns
     };
-    // Master clock 1 s behind, latencies 50, 30, 80 us: the offset is the smallest seen so far.
+    // Master clock 1 s behind, latencies 50, 30, 80 us, then 50 us: its first second (the
+    // probation) mapped at arrival, then by the smallest sample of the window.
     assert_eq!(release(1_000_050_000, M2S, 7, 0), 1_000_050_000);
     assert_eq!(release(1_002_030_000, M2S, 7, 2 * MS), 1_002_030_000);
-    assert_eq!(release(1_004_080_000, M2S, 7, 4 * MS), 1_004_030_000);
+    assert_eq!(release(1_004_080_000, M2S, 7, 4 * MS), 1_004_080_000);
+    for k in 3..=500u64 {
+        let ts = k * 2 * MS;
+        assert_eq!(release(ts + 1_000_050_000, M2S, 7, ts), ts + 1_000_050_000);
+    }
+    assert_eq!(release(2_002_050_000, M2S, 7, 1_002 * MS), 2_002_030_000);
+    assert_eq!(release(1_004_080_000 + S_NS, M2S, 7, 4 * MS + S_NS), 1_004_030_000 + S_NS);
     // The other direction keeps its own map (same session id, other sender).
-    assert_eq!(release(1_005_000_000, S2M, 7, 1_004_000_000), 1_005_000_000);
-    // A new master session: a new estimate, even though this offset is larger.
+    assert_eq!(release(2_005_000_000, S2M, 7, 1_004_000_000), 2_005_000_000);
+    // A new master session: its own probation, even though this offset is larger.
     assert_eq!(release(5_000_000_000, M2S, 8, 0), 5_000_000_000);
-    assert_eq!(release(5_002_010_000, M2S, 8, 2 * MS), 5_002_000_000);
+    assert_eq!(release(5_002_010_000, M2S, 8, 2 * MS), 5_002_010_000);
 }
 
 #[test]
@@ -280,7 +296,9 @@ fn burst_loss_drops_exactly_that_run() {
     let out = drive(&mut f, &arrivals);
     assert_eq!(seqs(&out, M2S), (0..1000).chain(1050..2000).collect::<Vec<_>>());
     assert_eq!(seqs(&out, S2M), (0..2000).collect::<Vec<_>>(), "the other direction untouched");
-    assert_eq!(f.counts(M2S), IngressCounts { received: 2000, dropped: 50, ..Default::default() });
+    // The first second's 501 datagrams (to the first one a second after the first) in probation.
+    let probation = IngressCounts { mapped_on_arrival: 501, probation: 501, ..Default::default() };
+    assert_eq!(f.counts(M2S), IngressCounts { received: 2000, dropped: 50, ..probation });
     assert_eq!(f.direction_summary(M2S).forwarded, 1950);
     assert_eq!(f.direction_summary(S2M).dropped_by_impairment, 0);
 }
@@ -316,30 +334,28 @@ fn loss_and_duplication_follow_the_seed() {
 }
 
 #[test]
-fn unparsed_headers_are_counted_and_forwarded_as_if_sent_on_arrival() {
+fn unparsed_headers_are_refused_and_counted() {
     let mut f = forwarder(clean(DelayProfile::Constant { delay_s: 0.1 }), clean(DelayProfile::ZERO));
     let valid = datagram(M2S, 1, 5, 0);
     let mut bad_magic = valid.clone();
     bad_magic[0] = b'X';
-    let junk: [&[u8]; 3] = [b"hello", &valid[..43], &bad_magic];
+    let junk: [&[u8]; 3] = [b"hello", &valid[..HEADER_LEN - 1], &bad_magic];
     for (i, bytes) in junk.iter().enumerate() {
         let at = (7 + i as u64) * MS;
-        f.handle(at, M2S, node(M2S), bytes);
-        let r = f.poll_release(u64::MAX).expect("forwarded anyway");
-        assert_eq!((r.seq, r.t_send_ns), (UNPARSED_SEQ, at));
-        assert!(r.release_ns.abs_diff(at + 100 * MS) <= 2, "delayed by T as if sent on arrival");
-        assert_eq!(r.bytes(), *bytes, "unchanged");
+        assert_eq!(f.handle(at, M2S, node(M2S), bytes), Handled::Refused(Refusal::UnparsedHeader), "{i}");
+        assert_eq!(f.poll_timeout(), None, "nothing queued");
     }
-    // Only the header is read: a valid header with a cut body is forwarded with its sequence,
-    // and the junk left the send-time map alone (offset 0 from this first valid datagram).
-    f.handle(20 * MS, M2S, node(M2S), &valid[..48]);
+    // Only the header is read: a valid header with a cut body is forwarded with its sequence
+    // (judging the body is the nodes' business), and the junk left the send-time map alone (the
+    // session's first datagram, in probation: mapped at arrival).
+    f.handle(20 * MS, M2S, node(M2S), &valid[..HEADER_LEN + 4]);
     let r = f.poll_release(u64::MAX).expect("forwarded");
-    assert_eq!((r.seq, r.t_send_ns, r.bytes()), (5, 20 * MS, &valid[..48]));
-    assert_eq!(f.counts(M2S), IngressCounts { received: 4, unparsed: 3, ..Default::default() });
-    // Without delay, an unparsed datagram leaves on arrival.
+    assert_eq!((r.seq, r.t_send_ns, r.bytes()), (5, 20 * MS, &valid[..HEADER_LEN + 4]));
+    assert_eq!(
+        f.counts(M2S),
+        IngressCounts { received: 4, unparsed: 3, mapped_on_arrival: 1, probation: 1, ..Default::default() }
+    );
     f.handle(30 * MS, S2M, node(S2M), b"?");
-    assert!(f.poll_timeout().is_some_and(|t| t - 30 * MS <= ROUNDING_NS));
-    assert_eq!(f.poll_release(30 * MS + ROUNDING_NS).map(|r| r.seq), Some(UNPARSED_SEQ));
     assert_eq!(f.direction_summary(S2M).unparsed_header, 1);
 }
 
@@ -429,7 +445,7 @@ fn a_packet_log_line_keeps_the_csv_format() {
     };
     let mut out = Vec::new();
     e.write_csv_line(&mut out).expect("writes");
-    PacketLog { direction: S2M, seq: UNPARSED_SEQ, ..e }.write_csv_line(&mut out).expect("writes");
+    PacketLog { direction: S2M, seq: u64::MAX, ..e }.write_csv_line(&mut out).expect("writes");
     assert_eq!(
         String::from_utf8(out).expect("ASCII"),
         "m2s,42,1.500000000,1.499950000,1.900000000,1.900012345,0.400062345,0.400000000,12.345\n\
@@ -559,7 +575,7 @@ fn drift_run(ppm: [i128; 2], duration_ns: u64) -> [DriftResult; 2] {
                 o.released += 1;
                 o.worst_applied_ns = o.worst_applied_ns.max(((t - sent) as i64 - profile_ns).unsigned_abs());
                 o.worst_mapping_ns = o.worst_mapping_ns.max(r.t_send_ns.abs_diff(sent));
-                if sent >= 1_000 * MS {
+                if sent >= 1_100 * MS {
                     o.worst_mapping_settled_ns = o.worst_mapping_settled_ns.max(r.t_send_ns.abs_diff(sent));
                 }
             }
@@ -679,14 +695,17 @@ fn poison_run(imp: Impairments, poison: &[(u64, Direction, SocketAddr, Vec<u8>)]
 }
 
 /// Forged timestamps: a burst of poisoned timestamps with the live session id, from
-/// the nodes' own addresses (spoofed: the proxy has no key), changes no release. 1000 datagrams
-/// a direction over 10..12 s, huge (the 5.65 s of the measured attack, and far beyond), zero and backwards
-/// (by more than 1 s); and 1000 more from a stranger's address. The genuine datagrams' releases
-/// (instant, send time, order, copies) are identical to the run without them, impairments
-/// included: a refused datagram draws nothing from the impairment rule.
+/// the nodes' own addresses (spoofed: the proxy has no key), changes no genuine release. 1000
+/// datagrams a direction over 10..12 s, huge (the 5.65 s of the measured attack, and far
+/// beyond), zero and backwards (by more than 1 s); and 1000 more from a stranger's address. The
+/// poisoned ones are forwarded, mapped at their arrival (implausible: the nodes judge them); the
+/// stranger's are refused. The genuine datagrams' releases (instant, send time, order) are
+/// identical to the run without them. (Without impairments: a forwarded datagram draws from the
+/// impairment rule like any other, which would shift the genuine ones' draws.)
 #[test]
 fn a_burst_of_poisoned_timestamps_changes_no_release() {
-    let imp = Impairments { loss: 0.01, duplicate: 0.01, jitter_us: 100.0, ..Default::default() };
+    const POISON_SEQ: u64 = 1_000_000;
+    let imp = Impairments::default();
     let (clean_run, clean_f) = poison_run(imp, &[]);
     let mut poison = Vec::new();
     for (dir, clock_offset) in [(M2S, 3_000 * MS), (S2M, 70 * MS)] {
@@ -701,23 +720,26 @@ fn a_burst_of_poisoned_timestamps_changes_no_release() {
                 4 => now_ts - 1_500 * MS,
                 _ => now_ts - 20_000 * MS,
             };
-            poison.push((at, dir, node(dir), datagram(dir, 1, 5000 + i, ts)));
-            poison.push((at + 1, dir, stranger(), datagram(dir, 1, 5000 + i, now_ts + 5_650 * MS)));
+            poison.push((at, dir, node(dir), datagram(dir, 1, POISON_SEQ + i, ts)));
+            poison.push((at + 1, dir, stranger(), datagram(dir, 1, POISON_SEQ + i, now_ts + 5_650 * MS)));
         }
     }
     let (poisoned_run, poisoned_f) = poison_run(imp, &poison);
     assert!(clean_run.len() > 29_000, "{} released", clean_run.len());
     let key = |r: &Release| (r.direction, r.seq, r.arrival_ns, r.t_send_ns, r.release_ns);
-    assert_eq!(poisoned_run.len(), clean_run.len(), "nothing poisoned was released");
-    for (a, b) in clean_run.iter().zip(&poisoned_run) {
+    let (poisoned, genuine): (Vec<&Release>, Vec<&Release>) = poisoned_run.iter().partition(|r| r.seq >= POISON_SEQ);
+    assert_eq!(poisoned.len(), 2000, "the poisoned datagrams from the nodes' addresses are forwarded");
+    assert!(poisoned.iter().all(|r| r.t_send_ns == r.arrival_ns), "mapped at arrival");
+    assert_eq!(genuine.len(), clean_run.len());
+    for (a, b) in clean_run.iter().zip(&genuine) {
         assert_eq!(key(a), key(b), "a genuine release changed");
     }
     for dir in Direction::BOTH {
         let (c, p) = (clean_f.counts(dir), poisoned_f.counts(dir));
         assert_eq!(p.implausible_timestamp, 1000, "{dir:?}: {p:?}");
+        assert_eq!(p.mapped_on_arrival, c.mapped_on_arrival + 1000, "{dir:?}: {p:?}");
         assert_eq!(p.refused_source, 1000, "{dir:?}: {p:?}");
         assert_eq!(p.received, c.received + 2000, "{dir:?}");
-        assert_eq!((p.dropped, p.duplicated), (c.dropped, c.duplicated), "{dir:?}: the same impairment draws");
     }
 }
 
@@ -766,12 +788,13 @@ fn each_direction_takes_datagrams_only_from_its_node() {
     }
     assert_eq!(f.counts(M2S).refused_source, 5);
     // The burst (datagram 1 of the direction) is still the next one from the master: refused
-    // datagrams drew nothing. Then the mapping is the master's own (offset 1 ms).
+    // datagrams drew nothing. The session is in probation: mapped at arrival.
     assert_eq!(f.handle(20 * MS, M2S, master, &datagram(M2S, 1, 1, 2 * MS)), Handled::Dropped);
     // An IPv4-mapped IPv6 source is its IPv4 address (a dual-stack socket reports it so).
     let mapped: SocketAddr = "[::ffff:127.0.0.1]:47100".parse().expect("address");
     assert!(matches!(f.handle(21 * MS, M2S, mapped, &datagram(M2S, 1, 2, 4 * MS)), Handled::Queued { .. }));
-    assert_eq!(f.poll_release(u64::MAX).map(|r| r.t_send_ns), Some(5 * MS));
+    assert_eq!(f.poll_release(u64::MAX).map(|r| r.t_send_ns), Some(21 * MS));
+    assert_eq!(f.counts(M2S).implausible_timestamp, 0, "the strangers' timestamps were never read");
     // The other direction only from the slave.
     assert_eq!(f.handle(30 * MS, S2M, master, &datagram(S2M, 1, 0, 0)), Handled::Refused(Refusal::Source));
     assert!(matches!(f.handle(30 * MS, S2M, node(S2M), &datagram(S2M, 1, 0, 0)), Handled::Queued { .. }));
@@ -795,46 +818,48 @@ fn with_a_key_only_what_verifies_is_forwarded() {
     };
     let c = DelayProfile::Constant { delay_s: 0.1 };
     let mut f = keyed(clean(c.clone()), clean(c.clone()), 1, Some(key.clone()));
-    // Genuine: 50 us of latency.
-    for k in 0..10u64 {
+    // Genuine: 50 us of latency, for 1.2 s (past the session's probation).
+    const N: u64 = 600;
+    for k in 0..N {
         let h = f.handle(k * 2 * MS + 50 * US, M2S, node(M2S), &tagged(&key, k, k * 2 * MS));
         assert!(matches!(h, Handled::Queued { .. }), "{h:?}");
     }
-    let mut altered = tagged(&key, 10, 20 * MS);
+    let ts = N * 2 * MS;
+    let mut altered = tagged(&key, N, ts);
     altered[40] ^= 1;
-    let mut bad_tag = tagged(&key, 10, 20 * MS);
+    let mut bad_tag = tagged(&key, N, ts);
     *bad_tag.last_mut().expect("a tag") ^= 0x80;
     let refused: [Vec<u8>; 6] = [
-        datagram(M2S, 1, 10, 20 * MS), // not authenticated
-        tagged(&other, 10, 20 * MS),   // another key
+        datagram(M2S, 1, N, ts), // not authenticated
+        tagged(&other, N, ts),   // another key
         // A plausible timestamp 1.5 ms ahead: without a key it would move the mapping (below).
-        tagged(&other, 10, 20 * MS + 1_500 * US),
+        tagged(&other, N, ts + 1_500 * US),
         altered,
         bad_tag,
-        b"hello".to_vec(), // not even a header: with a key, not forwarded as unparsed
+        b"hello".to_vec(), // not even a header: with a key, refused as bad_tag
     ];
     for (i, bytes) in refused.iter().enumerate() {
-        let h = f.handle(20 * MS + 50 * US, M2S, node(M2S), bytes);
+        let h = f.handle(ts + 50 * US, M2S, node(M2S), bytes);
         assert_eq!(h, Handled::Refused(Refusal::BadTag), "datagram {i}");
     }
-    let h = f.handle(20 * MS + 60 * US, M2S, node(M2S), &tagged(&key, 10, 20 * MS));
+    let h = f.handle(ts + 60 * US, M2S, node(M2S), &tagged(&key, N, ts));
     assert!(matches!(h, Handled::Queued { .. }), "{h:?}");
     let last = std::iter::from_fn(|| f.poll_release(u64::MAX)).last().expect("released");
-    assert_eq!((last.seq, last.t_send_ns), (10, 20 * MS + 50 * US), "the mapping did not move");
+    assert_eq!((last.seq, last.t_send_ns), (N, ts + 50 * US), "the mapping did not move");
     let counts = f.counts(M2S);
-    assert_eq!((counts.received, counts.bad_tag, counts.unparsed), (17, 6, 0));
+    assert_eq!((counts.received, counts.bad_tag, counts.unparsed), (N + 7, 6, 0));
     // The source is checked first: a stranger's datagram is refused as such, key or not.
-    let h = f.handle(30 * MS, M2S, stranger(), &tagged(&key, 11, 30 * MS));
+    let h = f.handle(ts + MS, M2S, stranger(), &tagged(&key, N + 1, ts + MS));
     assert_eq!(h, Handled::Refused(Refusal::Source));
 
     // Without a key, the tagged datagrams are forwarded, the forged one too, and the one 1.5 ms
     // ahead moves the mapping by 1.5 ms: what a key prevents and the plausibility rules cannot.
     let mut f = forwarder(clean(c.clone()), clean(c));
-    for k in 0..10u64 {
+    for k in 0..N {
         f.handle(k * 2 * MS + 50 * US, M2S, node(M2S), &tagged(&key, k, k * 2 * MS));
     }
-    assert!(matches!(f.handle(20 * MS + 50 * US, M2S, node(M2S), &refused[2]), Handled::Queued { .. }));
-    f.handle(20 * MS + 60 * US, M2S, node(M2S), &tagged(&key, 10, 20 * MS));
-    let last = std::iter::from_fn(|| f.poll_release(u64::MAX)).find(|r| r.arrival_ns == 20 * MS + 60 * US);
-    assert_eq!(last.map(|r| r.t_send_ns), Some(20 * MS + 50 * US - 1_500 * US));
+    assert!(matches!(f.handle(ts + 50 * US, M2S, node(M2S), &refused[2]), Handled::Queued { .. }));
+    f.handle(ts + 60 * US, M2S, node(M2S), &tagged(&key, N, ts));
+    let last = std::iter::from_fn(|| f.poll_release(u64::MAX)).find(|r| r.arrival_ns == ts + 60 * US);
+    assert_eq!(last.map(|r| r.t_send_ns), Some(ts + 50 * US - 1_500 * US));
 }
