@@ -305,7 +305,7 @@ fn datagram(version: u16, flags: u8, len: usize) -> Vec<u8> {
 
 /// `teleop report` on a real three-process run shows the link v2 counters with the summaries'
 /// values: the node's `packets.handshake` and every rejection reason, the proxy's
-/// `refused_source`, `bad_tag` and `implausible_timestamp` per direction. The run (no key) is
+/// `refused_source`, `bad_tag`, `unparsed_header` and `implausible_timestamp` per direction. The run (no key) is
 /// sent, from a socket of the test, short, version 1 and tagged datagrams straight to the
 /// slave and datagrams to both of the proxy's ports, so that some counters are not zero.
 #[test]
@@ -353,11 +353,8 @@ fn report_shows_the_link_v2_counters_of_a_real_run() {
     assert_eq!(report_row(report, "received"), dirs(&|d| pc.received(d)), "{report}");
     assert_eq!(report_row(report, "refused: source (not its node)"), dirs(&|d| pc.refused_source(d)), "{report}");
     assert_eq!(report_row(report, "refused: bad_tag"), dirs(&|d| pc.bad_tag(d)), "{report}");
-    assert_eq!(
-        report_row(report, "refused: implausible_timestamp"),
-        dirs(&|d| pc.implausible_timestamp(d)),
-        "{report}"
-    );
+    assert_eq!(report_row(report, "implausible_timestamp"), dirs(&|d| pc.implausible_timestamp(d)), "{report}");
+    assert_eq!(report_row(report, "refused: unparsed_header"), dirs(&|d| pc.unparsed_header(d)), "{report}");
     assert_eq!(report_row(report, "proxy verifies tags"), ["no"], "{report}");
 
     // The counters the test provoked are not zero (loopback delivers them all, but a row of
@@ -379,7 +376,11 @@ fn report_shows_the_link_v2_counters_of_a_real_run() {
     std::fs::write(&path, v.to_string()).expect("write");
     let r = teleop(["report", &path_str(out)]);
     r.expect_code(0);
-    let note = format!("delay proxy: {}: proxy summary schema version 99, this build reads 1", path.display());
+    let note = format!(
+        "delay proxy: {}: proxy summary schema version 99, this build reads {}",
+        path.display(),
+        teleop_proxy::summary::SCHEMA_VERSION
+    );
     assert!(r.stdout.contains(&note), "no {note:?} in\n{}", r.stdout);
     assert_eq!(
         report_row(&r.stdout, "rejected: old_version"),

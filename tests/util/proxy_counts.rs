@@ -38,6 +38,12 @@ impl ProxyCounts {
         self.direction(dir).bad_tag
     }
 
+    /// Refused by a keyless proxy: from the direction's node, but no readable header.
+    #[track_caller]
+    pub fn unparsed_header(&self, dir: &str) -> u64 {
+        self.direction(dir).unparsed_header
+    }
+
     /// Forwarded mapped at arrival for a timestamp no real clock could produce.
     #[track_caller]
     pub fn implausible_timestamp(&self, dir: &str) -> u64 {
