@@ -294,7 +294,7 @@ fn report_row<'a>(report: &'a str, name: &str) -> Vec<&'a str> {
 }
 
 /// A datagram of `len` bytes that starts with `TLOP` and `version` (little-endian), zeros after;
-/// `flags` at byte 40 (PROTOCOL.md's v2 layout).
+/// `flags` at byte 40 (PROTOCOL.md's layout, the same in versions 2 and 3).
 fn datagram(version: u16, flags: u8, len: usize) -> Vec<u8> {
     let mut d = vec![0u8; len];
     d[..4].copy_from_slice(b"TLOP");
@@ -303,13 +303,13 @@ fn datagram(version: u16, flags: u8, len: usize) -> Vec<u8> {
     d
 }
 
-/// `teleop report` on a real three-process run shows the link v2 counters with the summaries'
+/// `teleop report` on a real three-process run shows the link counters with the summaries'
 /// values: the node's `packets.handshake` and every rejection reason, the proxy's
 /// `refused_source`, `bad_tag`, `unparsed_header` and `implausible_timestamp` per direction. The run (no key) is
-/// sent, from a socket of the test, short, version 1 and tagged datagrams straight to the
+/// sent, from a socket of the test, short, version 2 and tagged datagrams straight to the
 /// slave and datagrams to both of the proxy's ports, so that some counters are not zero.
 #[test]
-fn report_shows_the_link_v2_counters_of_a_real_run() {
+fn report_shows_the_link_counters_of_a_real_run() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path();
@@ -323,11 +323,11 @@ fn report_shows_the_link_v2_counters_of_a_real_run() {
     }
     let stranger = UdpSocket::bind("127.0.0.1:0").expect("bind");
     let sends: [(Vec<u8>, _, usize); 5] = [
-        (vec![0x54; 10], ports.slave, 5),       // length
-        (datagram(1, 0, 92), ports.slave, 7),   // old_version
-        (datagram(2, 1, 108), ports.slave, 3),  // unexpected_tag (the slave has no key)
-        (datagram(2, 0, 92), ports.proxy_m, 4), // refused_source, master -> slave
-        (datagram(2, 0, 92), ports.proxy_s, 6), // refused_source, slave -> master
+        (vec![0x54; 10], ports.slave, 5),        // length
+        (datagram(2, 0, 92), ports.slave, 7),    // old_version
+        (datagram(3, 1, 116), ports.slave, 3),   // unexpected_tag (the slave has no key)
+        (datagram(3, 0, 100), ports.proxy_m, 4), // refused_source, master -> slave
+        (datagram(3, 0, 100), ports.proxy_s, 6), // refused_source, slave -> master
     ];
     for (bytes, to, n) in &sends {
         for _ in 0..*n {

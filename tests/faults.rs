@@ -22,9 +22,9 @@ use crate::util::{
 
 /// The 2 ms tick of the shipped scenarios.
 const PERIOD_S: f64 = 0.002;
-/// A byte inside `q_1` of a v2 datagram (PROTOCOL.md: `q_1` at bytes 44..52, after the
-/// 44-byte header): the fifth of its eight little-endian bytes, in the mantissa.
-const Q1_MANTISSA_BYTE: usize = 48;
+/// A byte inside `q_1` of a v3 datagram (PROTOCOL.md: `q_1` at bytes 52..60, after the
+/// 52-byte header): the fifth of its eight little-endian bytes, in the mantissa.
+const Q1_MANTISSA_BYTE: usize = 56;
 /// `[link] safe_after_ms` of `comparison.toml` and `free-motion.toml`: safe once more than
 /// this passed without a fresh sample.
 const SAFE_AFTER_S: f64 = 0.200;
@@ -332,10 +332,10 @@ fn random_forged_and_replayed_datagrams_are_rejected() {
             attacker.send_to(&bytes, ports.slave).expect("send");
             random += 1;
         }
-        // Forged: a q value changed, the tag kept. PROTOCOL.md v2: a 44-byte header, then
-        // q_1 (little-endian f64) at bytes 44..52; byte 48 is in the middle of its mantissa.
-        // A 3-joint tagged datagram is 44 + 48 + 16 = 108 bytes.
-        assert_eq!(d.len(), 108, "not a 3-joint tagged v2 datagram");
+        // Forged: a q value changed, the tag kept. PROTOCOL.md v3: a 52-byte header, then
+        // q_1 (little-endian f64) at bytes 52..60; byte 56 is in the middle of its mantissa.
+        // A 3-joint tagged state datagram is 52 + 48 + 16 = 116 bytes.
+        assert_eq!(d.len(), 116, "not a 3-joint tagged v3 datagram");
         let mut f = d.clone();
         f[Q1_MANTISSA_BYTE] ^= 0x10;
         attacker.send_to(&f, ports.slave).expect("send");

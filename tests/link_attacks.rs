@@ -1,5 +1,5 @@
 //! Attacks on the link (replays across runs, absurd values, the one-datagram lock-out, keyless
-//! nodes) against the real `master` and `slave`
+//! nodes, floods, forged waves, replaced sessions) against the real `master` and `slave`
 //! on loopback, connected directly (no proxy: the attacks on the proxy are tested with it). The
 //! master sends through a relay of the test where the attack needs its datagrams.
 //!
@@ -13,7 +13,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::util::attack::{
-    free_addr, key_file, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra, Hook, Relay,
+    flood_wrong_tags, free_addr, key_file, replay, sleep_until, spawn_node, zero_delay_free_motion, Datagram, Extra,
+    Hook, Relay,
 };
 use crate::util::summary::norm;
 use crate::util::{path_str, serial, simulate, start_in, NodeSummary, Samples};
@@ -45,11 +46,25 @@ fn relayed_run(
     hook: Option<Hook>,
     during: impl FnOnce(std::net::SocketAddr, u64),
 ) -> Relay {
+    relayed_run_with(out, scenario, duration, keyed, hook, &[], during)
+}
+
+/// [`relayed_run`] with `extra` flags for both nodes.
+fn relayed_run_with(
+    out: &std::path::Path,
+    scenario: &std::path::Path,
+    duration: f64,
+    keyed: bool,
+    hook: Option<Hook>,
+    extra: &[&str],
+    during: impl FnOnce(std::net::SocketAddr, u64),
+) -> Relay {
     let (m, s) = (free_addr(), free_addr());
     let start_ms = start_in(600);
     let relay = Relay::start(s, 2000, start_ms, hook);
     let key = keyed.then(|| path_str(&key_file(out, KEY)));
-    let flags: Vec<&str> = key.as_deref().map(|k| vec!["--key-file", k]).unwrap_or_default();
+    let mut flags: Vec<&str> = key.as_deref().map(|k| vec!["--key-file", k]).unwrap_or_default();
+    flags.extend_from_slice(extra);
     let mut slave = spawn_node("slave", scenario, s, m, out, duration, start_ms, &flags);
     let mut master = spawn_node("master", scenario, m, relay.addr, out, duration, start_ms, &flags);
     during(s, start_ms);
@@ -269,4 +284,197 @@ fn a_node_whose_own_state_leaves_the_bounds_goes_safe_and_says_why() {
         assert!(extra.rejected_by("implausible").is_some_and(|n| n > 0), "{side}: the peer's samples too\n{summary}");
         assert!(proc.log_text().contains("own joint state outside the plausibility bounds"), "{side}");
     }
+}
+
+/// The protocol version of this build (the floods and the forged sessions speak it).
+const VERSION: u16 = teleop_wire::VERSION;
+
+/// A wrong-tag flood from a local process: a keyed slave is sent well-formed datagrams with a
+/// wrong tag at 20 000 a second for 1.5 s, then at 100 000 a second for 1.5 s (three times what a
+/// reader of 64 datagrams per 2 ms tick could take). The slave reads and counts every one
+/// (`bad_tag`): what it did not count, the kernel dropped (its socket's `drops`, at most 1 % of
+/// the flood: a stall of the receiver thread longer than its socket buffer holds, about 40 ms at
+/// the second rate); it loses no datagram of the master that the kernel did not drop, and its
+/// link stays `tracking` throughout. (Before: at most 64 datagrams read per tick, the rest left
+/// in the socket buffer, which overflowed: the master's datagrams were dropped with the flood's,
+/// and the link went to hold and safe.)
+#[test]
+fn a_wrong_tag_flood_is_counted_and_costs_the_link_nothing() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scenario = zero_delay_free_motion(dir.path());
+    let duration = 5.0;
+    let flood = Arc::new(AtomicU64::new(0));
+    let sent = flood.clone();
+    let out = dir.path();
+    drop(relayed_run(out, &scenario, duration, true, None, move |slave, start_ms| {
+        sleep_until(start_ms, 1.0);
+        let mut n = flood_wrong_tags(slave, VERSION, 20_000.0, Duration::from_millis(1500));
+        n += flood_wrong_tags(slave, VERSION, 100_000.0, Duration::from_millis(1500));
+        sent.store(n, Ordering::Relaxed);
+    }));
+    let sent = flood.load(Ordering::Relaxed);
+    let slave = NodeSummary::of_run(&out.join("slave"));
+    let extra = Extra::of_run(&out.join("slave"));
+    let drops = extra.kernel_drops().expect("the kernel's drop count");
+    let bad_tag = extra.rejected_by("bad_tag").expect("a reason");
+    eprintln!("ATTACK (flood) sent {sent}, bad_tag {bad_tag}, kernel drops {drops}, lost {}", slave.lost());
+    assert!(sent >= 150_000, "the flood sent only {sent}");
+    assert!(bad_tag <= sent && sent - bad_tag <= drops, "{sent} sent, {bad_tag} counted, {drops} dropped\n{slave}");
+    assert!(drops * 100 <= sent, "the kernel dropped {drops} of {sent}\n{slave}");
+    assert!(slave.lost() <= drops, "the slave lost {} the kernel delivered\n{slave}", slave.lost());
+    assert_eq!(slave.rejected(), bad_tag, "nothing else was rejected\n{slave}");
+    for state in ["hold", "safe"] {
+        assert_eq!(slave.state_entries(state), 0, "the slave went {state}\n{slave}");
+    }
+    assert_eq!(slave.final_link_state(), "tracking", "{slave}");
+}
+
+/// In-bound waves from the path: a wave slave without a key (anyone on the path can send it
+/// datagrams) is sent, for 60 ms from 2 s, the successor of each master wave with a wave of
+/// 19.9 sqrt(W) on every joint (so that the genuine one comes second, a duplicate). 19.9 is
+/// three times the scenario's wave bound `(b v_max + tau_max) / sqrt(2b)` = 6.64 (b = 0.2, 20
+/// rad/s, 0.2 Nm): each is refused as `implausible`, and the slave keeps tracking, takes no more
+/// energy than the master's datagrams claim (`e_recv_j <= peer_e_sent_j` per joint), never sees
+/// its own state leave the bounds. (Before: all accepted; the slave saturated, its joint 3
+/// reached 20.6 rad/s after 57 ms and it went safe on its own state for the rest of the run.)
+#[test]
+fn forged_waves_beyond_the_scenarios_bound_are_refused() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scenario = zero_delay_free_motion(dir.path());
+    let duration = 4.0;
+    let forged = Arc::new(AtomicU64::new(0));
+    let hook: Hook = {
+        let forged = forged.clone();
+        Box::new(move |bytes, t, socket, to| {
+            if (2.0..2.06).contains(&t) {
+                let mut d = Datagram::parse(bytes);
+                d.sequence += 1;
+                d.timestamp_ns += 2_000_000;
+                d.qd = vec![19.9; d.qd.len()];
+                socket.send_to(&d.to_bytes(None), to).expect("send");
+                forged.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+    };
+    let out = dir.path();
+    drop(relayed_run_with(out, &scenario, duration, false, Some(hook), &["--controller", "wave"], |_, _| {}));
+    let forged = forged.load(Ordering::Relaxed);
+    let slave = NodeSummary::of_run(&out.join("slave"));
+    let extra = Extra::of_run(&out.join("slave"));
+    eprintln!("ATTACK (waves) forged {forged}, implausible {:?}", extra.rejected_by("implausible"));
+    assert!((25..=35).contains(&forged), "{forged} forged in 60 ms of 2 ms ticks");
+    assert_eq!(extra.rejected_by("implausible"), Some(forged), "{slave}");
+    assert_eq!(extra.own_state_implausible(), None, "{slave}");
+    for state in ["hold", "safe"] {
+        assert_eq!(slave.state_entries(state), 0, "the slave went {state}\n{slave}");
+    }
+    assert_eq!(slave.final_link_state(), "tracking", "{slave}");
+    let w = extra.wave_channel().expect("a wave slave's channel");
+    assert_eq!(w.peer_e_sent_j.len(), 3, "{slave}");
+    for (j, (recv, credit)) in w.e_recv_j.iter().zip(&w.peer_e_sent_j).enumerate() {
+        assert!(recv <= credit, "joint {}: E_recv {recv} above the master's claim {credit}\n{slave}", j + 1);
+    }
+    let bound = w.wave_bound.expect("a wave bound");
+    assert!((bound - 6.640783086353597).abs() < 1e-12, "wave bound {bound}");
+}
+
+/// Replaced sessions refused forever: an authenticated slave whose master restarted 17 times
+/// (18 sessions, played by the test from PROTOCOL.md: each new session proves itself by echoing
+/// the slave's session and current challenge, then streams) is sent, while the 18th streams, the
+/// last datagram of the first session (a valid tag: recorded from the path). It is refused
+/// (`unproven_session`: it echoes a challenge of the slave that changed 17 adoptions ago), and
+/// the slave keeps the live session, never leaving `tracking`. (Before: the 16-entry memory of
+/// replaced sessions had forgotten the first, the datagram echoed the slave's unchanged session
+/// and was taken as a restart; the live master was refused as `old_session` and the slave went
+/// safe until the master restarted.)
+#[test]
+fn a_session_replaced_17_restarts_ago_is_never_adopted_again() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path();
+    let scenario = zero_delay_free_motion(out);
+    let key = path_str(&key_file(out, KEY));
+    let duration = 4.0;
+    let master = std::net::UdpSocket::bind("127.0.0.1:0").expect("the test's master socket");
+    master.set_nonblocking(true).expect("non-blocking");
+    let s = free_addr();
+    let start_ms = start_in(600);
+    let mut slave = spawn_node(
+        "slave",
+        &scenario,
+        s,
+        master.local_addr().expect("addr"),
+        out,
+        duration,
+        start_ms,
+        &["--key-file", &key],
+    );
+    sleep_until(start_ms, 0.05);
+    let mut heard: Option<Datagram> = None;
+    let mut buf = [0u8; 512];
+    let (mut first_last, mut replays, mut adopted) = (None::<Vec<u8>>, 0u64, 0u32);
+    let mut session = 0x5e55_0000u64;
+    let (mut seq, mut streamed) = (0u64, 0u32);
+    let mut next = std::time::Instant::now();
+    // Until the slave's run ends (it reads nothing after).
+    while crate::util::proc::session_time_s(start_ms) < duration + 0.05 {
+        while let Ok((n, _)) = master.recv_from(&mut buf) {
+            heard = Some(Datagram::parse(&buf[..n]));
+        }
+        let Some(h) = &heard else {
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        };
+        // The slave has adopted this session (it echoes it): stream 20 more, then restart, until
+        // the 18th, which streams to the end.
+        if h.echo == session && streamed == 0 {
+            adopted += 1;
+        }
+        if h.echo == session {
+            streamed += 1;
+        }
+        let d = Datagram {
+            version: h.version,
+            kind: 1,
+            session,
+            sequence: seq,
+            timestamp_ns: seq * 2_000_000,
+            echo: h.session,
+            flags: 1,
+            challenge: 1,
+            echo_challenge: h.challenge,
+            q: h.q.clone(),
+            qd: vec![0.0; h.q.len()],
+            energy: Vec::new(),
+            tagged: true,
+        };
+        let bytes = d.to_bytes(Some(KEY));
+        master.send_to(&bytes, s).expect("send");
+        seq += 1;
+        if adopted == 1 && session == 0x5e55_0000 {
+            first_last = Some(bytes);
+        }
+        if streamed >= 20 && adopted < 18 {
+            (session, seq, streamed) = (session + 1, 0, 0);
+        }
+        // Once the 18th has streamed 0.5 s: the replay, five times 100 ms apart.
+        if adopted == 18 && streamed >= 250 && streamed % 50 == 0 && replays < 5 {
+            master.send_to(first_last.as_ref().expect("recorded"), s).expect("send");
+            replays += 1;
+        }
+        next += Duration::from_millis(2);
+        std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
+    }
+    slave.expect_exit_0(20);
+    let summary = NodeSummary::of_run(&out.join("slave"));
+    let extra = Extra::of_run(&out.join("slave"));
+    eprintln!("ATTACK (sessions) adopted {adopted}, replayed {replays}");
+    assert_eq!((adopted, replays), (18, 5), "the sessions were not all played\n{summary}");
+    assert_eq!(extra.peer_sessions_seen(), 18, "{summary}");
+    assert_eq!(extra.rejected_by("unproven_session"), Some(replays), "{summary}");
+    assert_eq!(extra.rejected_by("old_session"), Some(0), "{summary}");
+    assert_eq!(summary.state_entries("safe"), 0, "the slave went safe\n{summary}");
+    assert_eq!(summary.final_link_state(), "tracking", "{summary}");
 }

@@ -69,18 +69,25 @@ pub fn spawn_node(
     Proc::spawn(role, exe, &args, &out.join(format!("{role}.log")))
 }
 
-/// A state datagram read field by field (the layout of PROTOCOL.md), to be changed and written
-/// back.
+/// A datagram read field by field (the layout of PROTOCOL.md), to be changed and written back
+/// in the same protocol version: 3, or 2 (the layout before the challenge and `E_sent`, to run
+/// an attack against an older build).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Datagram {
+    pub version: u16,
     pub kind: u8,
     pub session: u64,
     pub sequence: u64,
     pub timestamp_ns: u64,
     pub echo: u64,
     pub flags: u32,
+    /// Version 3: the sender's challenge and the peer's it echoes (0 in version 2).
+    pub challenge: u32,
+    pub echo_challenge: u32,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
+    /// Version 3 wave kinds (3, 4): `E_sent` per joint (empty otherwise).
+    pub energy: Vec<f64>,
     /// Tagged (flag bit 0): the datagram ends with a 16-byte tag.
     pub tagged: bool,
 }
@@ -89,47 +96,80 @@ fn u64_at(b: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
 }
 
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
 fn f64_at(b: &[u8], at: usize) -> f64 {
     f64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
 }
 
 impl Datagram {
-    /// Parse a well-formed datagram of protocol version 2 (panics otherwise: the tests only read
-    /// what a node sent).
+    /// The header's length in `version` (44 in 2, 52 in 3).
+    fn header_len(version: u16) -> usize {
+        if version == 2 {
+            44
+        } else {
+            52
+        }
+    }
+
+    /// How many arrays of joint values follow the header.
+    fn arrays(version: u16, kind: u8) -> usize {
+        if version >= 3 && (kind == 3 || kind == 4) {
+            3
+        } else {
+            2
+        }
+    }
+
+    /// Parse a well-formed datagram of protocol version 2 or 3 (panics otherwise: the tests only
+    /// read what a node sent).
     pub fn parse(b: &[u8]) -> Datagram {
         assert_eq!(&b[..4], b"TLOP", "not a datagram: {b:02x?}");
-        assert_eq!(u16::from_le_bytes([b[4], b[5]]), 2, "protocol version 2");
-        let (echo, flags_at) = (u64_at(b, 32), 40);
-        let flags = u32::from_le_bytes(b[flags_at..flags_at + 4].try_into().expect("4 bytes"));
-        let n = b[7] as usize;
-        let at = flags_at + 4;
+        let version = u16::from_le_bytes([b[4], b[5]]);
+        assert!(version == 2 || version == 3, "protocol version 2 or 3, not {version}");
+        let flags = u32_at(b, 40);
+        let (kind, n) = (b[6], b[7] as usize);
+        let at = Self::header_len(version);
+        let arrays = Self::arrays(version, kind);
         let tagged = flags & 1 != 0;
-        assert_eq!(b.len(), at + 16 * n + if tagged { 16 } else { 0 }, "length of {b:02x?}");
+        assert_eq!(b.len(), at + 8 * arrays * n + if tagged { 16 } else { 0 }, "length of {b:02x?}");
+        let array = |k: usize| (0..n).map(|i| f64_at(b, at + 8 * (k * n + i))).collect::<Vec<f64>>();
         Datagram {
-            kind: b[6],
+            version,
+            kind,
             session: u64_at(b, 8),
             sequence: u64_at(b, 16),
             timestamp_ns: u64_at(b, 24),
-            echo,
+            echo: u64_at(b, 32),
             flags,
-            q: (0..n).map(|i| f64_at(b, at + 8 * i)).collect(),
-            qd: (0..n).map(|i| f64_at(b, at + 8 * (n + i))).collect(),
+            challenge: if version >= 3 { u32_at(b, 44) } else { 0 },
+            echo_challenge: if version >= 3 { u32_at(b, 48) } else { 0 },
+            q: array(0),
+            qd: array(1),
+            energy: if arrays == 3 { array(2) } else { Vec::new() },
             tagged,
         }
     }
 
     /// The bytes; tagged under `key` when `tagged` (a key is then required).
     pub fn to_bytes(&self, key: Option<[u8; 32]>) -> Vec<u8> {
-        let mut b = Vec::with_capacity(128);
+        let mut b = Vec::with_capacity(256);
         b.extend_from_slice(b"TLOP");
-        b.extend_from_slice(&2u16.to_le_bytes());
+        b.extend_from_slice(&self.version.to_le_bytes());
         b.push(self.kind);
         b.push(self.q.len() as u8);
         for v in [self.session, self.sequence, self.timestamp_ns, self.echo] {
             b.extend_from_slice(&v.to_le_bytes());
         }
         b.extend_from_slice(&self.flags.to_le_bytes());
-        for x in self.q.iter().chain(&self.qd) {
+        if self.version >= 3 {
+            b.extend_from_slice(&self.challenge.to_le_bytes());
+            b.extend_from_slice(&self.echo_challenge.to_le_bytes());
+        }
+        let energy = if Self::arrays(self.version, self.kind) == 3 { &self.energy[..] } else { &[] };
+        for x in self.q.iter().chain(&self.qd).chain(energy) {
             b.extend_from_slice(&x.to_le_bytes());
         }
         if self.tagged {
@@ -236,6 +276,58 @@ impl Extra {
     pub fn saturated_fraction(&self) -> f64 {
         self.0.tick.saturated_fraction
     }
+
+    /// `packets.kernel_drops` (`None` where the kernel did not say).
+    pub fn kernel_drops(&self) -> Option<u64> {
+        self.0.tick.packets.kernel_drops
+    }
+
+    /// `wave_channel` (a wave node's accounts).
+    pub fn wave_channel(&self) -> Option<&teleop_node::summary::WaveChannel> {
+        self.0.tick.wave_channel.as_ref()
+    }
+}
+
+/// Send well-formed datagrams of protocol `version` with a wrong tag (random bytes) to `to`:
+/// `rate` a second (each millisecond the ones due by then), or back to back with `rate` 0, for
+/// `duration`; how many the socket took.
+pub fn flood_wrong_tags(to: SocketAddr, version: u16, rate: f64, duration: Duration) -> u64 {
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("flood socket");
+    let make = |i: u64| {
+        let d = Datagram {
+            version,
+            kind: 1,
+            session: 0x0bad_5eed,
+            sequence: i,
+            timestamp_ns: i * 2_000_000,
+            echo: 0,
+            flags: 1,
+            challenge: 0,
+            echo_challenge: 0,
+            q: vec![0.0; 3],
+            qd: vec![0.0; 3],
+            energy: Vec::new(),
+            tagged: false,
+        };
+        let mut b = d.to_bytes(None);
+        b.extend((0..16u64).map(|k| (i.wrapping_mul(0x9e37_79b9).wrapping_add(k * 77) >> 3) as u8));
+        b
+    };
+    let datagrams: Vec<Vec<u8>> = (0..256).map(make).collect();
+    let begin = Instant::now();
+    let mut sent = 0u64;
+    while begin.elapsed() < duration {
+        let due = if rate > 0.0 { (begin.elapsed().as_secs_f64() * rate) as u64 } else { sent + 64 };
+        while sent < due {
+            if socket.send_to(&datagrams[(sent % 256) as usize], to).is_ok() {
+                sent += 1;
+            }
+        }
+        if rate > 0.0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    sent
 }
 
 /// Send `datagrams` to `to`, one every `every`, from a socket of the test, stopping at session

@@ -149,11 +149,14 @@ fn gain_from_ratio(x: f64, f_max: f64) -> f64 {
 /// The receiving half of a wave channel, per joint: the rate gain `f`, the energy guard's credits
 /// and reservoir, and the received energy `E_recv`. Fixed size; no method allocates.
 ///
-/// Accounts (per joint, J): `credited` = energy of the samples passed to this receiver (each once,
-/// by sequence), `received` = `E_recv`, the energy of the waves it used; the reservoir is
-/// `R = credited - received`. With the guard on `R >= 0` at every tick, hence
-/// `E_recv <= credited <= E_sent` of the sender, whatever the delays do. With it off, a negative
-/// `R` measures the energy the channel created.
+/// Accounts (per joint, J): `credited` = what the sender says it has sent, `received` = `E_recv`,
+/// the energy of the waves this receiver used; the reservoir is `R = credited - received`. The
+/// credit is either the sender's own claim, its cumulative `E_sent` through the newest sample
+/// taken ([`WaveReceiver::credit_through`]: exact, what the simulation and the networked nodes
+/// use), or the energy of each sample as it arrives ([`WaveReceiver::credit`]: a receiver that
+/// has no claim). With the guard on, `E_recv` grows only while `R > 0`, hence
+/// `E_recv <= credited`: the receiver never takes more than the sender says it has sent,
+/// whatever the delays do. With it off, a negative `R` measures the energy the channel created.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WaveReceiver<const N: usize> {
     pub mode: DelayGain,
@@ -164,7 +167,10 @@ pub struct WaveReceiver<const N: usize> {
     /// The incoming direction's profile (used in [`DelayGain::Profile`] mode only).
     pub incoming: DelayProfile,
     credited: Vector<N>,
-    credited_through: Vector<N>,
+    /// The newest claim of the current sender session.
+    claimed: Vector<N>,
+    /// The last claims of the sender's earlier sessions, summed.
+    claimed_before: Vector<N>,
     received: Vector<N>,
     last_seq: Option<u64>,
     ring: [(f64, f64); RING],
@@ -181,7 +187,8 @@ impl<const N: usize> WaveReceiver<N> {
             dt,
             incoming,
             credited: Vector::<N>::zeros(),
-            credited_through: Vector::<N>::zeros(),
+            claimed: Vector::<N>::zeros(),
+            claimed_before: Vector::<N>::zeros(),
             received: Vector::<N>::zeros(),
             last_seq: None,
             ring: [(0.0, 0.0); RING],
@@ -211,22 +218,34 @@ impl<const N: usize> WaveReceiver<N> {
         }
     }
 
-    /// Credit every sample up to `seq` at once, from the sender's cumulative sent energy through
-    /// that sample (per joint, `E_sent` after the sender's update of that tick). Equivalent to
-    /// [`WaveReceiver::credit`] on each of the samples passed, skipped ones included; ignored for
-    /// a sequence at or below the last credited one. In-process simulation: call it with the
-    /// newest qualifying sample. Use one of the two crediting methods per receiver, not both.
+    /// Credit every sample up to `seq` at once, from the sender's claim: its cumulative sent
+    /// energy through that sample (per joint, `E_sent` after the sender's update of that tick).
+    /// Equivalent to [`WaveReceiver::credit`] on each of the samples passed, skipped ones
+    /// included; ignored for a sequence at or below the last credited one. The newest claim
+    /// counts, lower or higher: a genuine sender's only grows, so one lower than an earlier claim
+    /// unmasks that one as false, and the receiver owes the difference (`R < 0`: no wave passes
+    /// until the sender's energy has caught up). A negative or non-finite component is ignored.
+    /// Call it with the newest sample taken. Use one of the two crediting methods per receiver,
+    /// not both.
     pub fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
         if !self.is_new(seq) {
             return;
         }
         self.last_seq = Some(seq);
         for i in 0..N {
-            // Cumulative: never let a smaller (or non-finite) value reduce the credit.
-            if sent_energy[i] > self.credited_through[i] {
-                self.credited_through[i] = sent_energy[i];
+            let e = sent_energy[i];
+            if e.is_finite() && e >= 0.0 {
+                self.claimed[i] = e;
             }
         }
+    }
+
+    /// The sender restarted: its new session's claims start at 0 and its sequences again. The
+    /// last claim of the old session stays credited.
+    pub fn new_sender_session(&mut self) {
+        self.claimed_before += self.claimed;
+        self.claimed = Vector::<N>::zeros();
+        self.last_seq = None;
     }
 
     /// The send time `s_k` of the sample in use at this tick (`None` before any sample
@@ -290,17 +309,20 @@ impl<const N: usize> WaveReceiver<N> {
     /// reservoir (`E_recv += 1/2 y^2 dt`). Returns `y`.
     pub fn consume(&mut self, t: f64, wave: &Vector<N>) -> Vector<N> {
         let y = self.output(t, wave);
+        let credited = self.credited();
         for i in 0..N {
-            let e = self.received[i] + 0.5 * y[i] * y[i] * self.dt;
-            // Rounding of the guard's scaling must not leave E_recv above the credit.
-            self.received[i] = if self.guard { e.min(self.credited[i] + self.credited_through[i]) } else { e };
+            let e = 0.5 * y[i] * y[i] * self.dt;
+            // Rounding of the guard's scaling must not leave E_recv above the credit (nor lower
+            // it when the credit fell below: a debt).
+            self.received[i] += if self.guard { e.min((credited[i] - self.received[i]).max(0.0)) } else { e };
         }
         y
     }
 
-    /// The energy passed to this receiver (per joint, J).
+    /// The energy the sender says it has sent (per joint, J): its claims, or the energy of the
+    /// samples passed.
     pub fn credited(&self) -> Vector<N> {
-        self.credited + self.credited_through
+        self.credited + self.claimed_before + self.claimed
     }
 
     /// `E_recv` per joint (J).
@@ -333,6 +355,10 @@ pub struct WaveLink {
     pub mode: DelayGain,
     pub f_max: f64,
     pub guard: bool,
+    /// The largest wave a genuine sender sends, per joint (sqrt(W)): [`wave_bound`] of the
+    /// scenario, or infinite. The sender saturates its outgoing waves to it, and a receiver
+    /// takes a larger one as implausible.
+    pub wave_bound: f64,
     /// The profile of the direction the side receives (used in [`DelayGain::Profile`] mode only).
     pub incoming: DelayProfile,
 }
@@ -343,6 +369,7 @@ pub struct WaveLink {
 pub struct WaveChannel<const N: usize> {
     receiver: WaveReceiver<N>,
     sent: Vector<N>,
+    wave_bound: f64,
 }
 
 impl<const N: usize> WaveChannel<N> {
@@ -351,6 +378,7 @@ impl<const N: usize> WaveChannel<N> {
         WaveChannel {
             receiver: WaveReceiver::new(link.mode, link.f_max, link.guard, dt, link.incoming.clone()),
             sent: Vector::<N>::zeros(),
+            wave_bound: link.wave_bound,
         }
     }
 
@@ -366,6 +394,11 @@ impl<const N: usize> WaveChannel<N> {
     /// See [`WaveReceiver::credit_through`].
     pub fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
         self.receiver.credit_through(seq, sent_energy);
+    }
+
+    /// See [`WaveReceiver::new_sender_session`].
+    pub fn new_sender_session(&mut self) {
+        self.receiver.new_sender_session();
     }
 
     /// See [`WaveReceiver::sample_in_use`].
@@ -403,18 +436,42 @@ impl<const N: usize> WaveChannel<N> {
 
     /// The channel's energy accounts.
     pub fn energy(&self) -> ChannelEnergy<N> {
-        ChannelEnergy { sent: self.sent, received: self.receiver.received(), reservoir: self.receiver.reservoir() }
+        ChannelEnergy {
+            sent: self.sent,
+            credited: self.receiver.credited(),
+            received: self.receiver.received(),
+            reservoir: self.receiver.reservoir(),
+        }
+    }
+
+    /// The largest wave a genuine sender sends (see [`WaveLink::wave_bound`]).
+    pub fn wave_bound(&self) -> f64 {
+        self.wave_bound
     }
 }
 
-/// Energy accounts of a wave channel at one side, per joint (J): what this side sent, what it
-/// received (after the rate gain and the guard), and its guard's reservoir `R = credited - E_recv`
-/// (`>= 0` with the guard on; negative with it off means the channel created energy).
+/// The plausible bound on a wave, per joint (sqrt(W)), from the physics of the scenario: a wave
+/// `(b qdot +- tau) / sqrt(2b)` of a joint no faster than `max_speed` (rad/s) under an effort no
+/// larger than `tau_max` (Nm), wave impedance `b` (Nm s/rad): `(b max_speed + tau_max) /
+/// sqrt(2b)`, computed in this order in IEEE double (6.640783086353597 for the PHANToM's
+/// scenarios: `b` = 0.2, 20 rad/s, 0.2 Nm).
+pub fn wave_bound(b: f64, max_speed: f64, tau_max: f64) -> f64 {
+    (b * max_speed + tau_max) / (2.0 * b).sqrt()
+}
+
+/// Energy accounts of a wave channel at one side, per joint (J): what this side sent, what the
+/// other side says it has sent (the credit), what this side received (after the rate gain and the
+/// guard), and its guard's reservoir `R = credited - E_recv` (`>= 0` with the guard on, unless a
+/// false claim was unmasked; negative with it off means the channel created energy). The guard's
+/// promise is `received <= credited`; `received` and `sent` of one side are of two different
+/// directions and need not compare.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChannelEnergy<const N: usize> {
-    /// `E_sent = sum 1/2 w_out^2 dt`.
+    /// `E_sent = sum 1/2 w_out^2 dt` of this side's outgoing waves.
     pub sent: Vector<N>,
-    /// `E_recv = sum 1/2 w_in^2 dt`.
+    /// The other side's `E_sent` as it says (through the newest sample taken).
+    pub credited: Vector<N>,
+    /// `E_recv = sum 1/2 y^2 dt` of the incoming waves this side used.
     pub received: Vector<N>,
     pub reservoir: Vector<N>,
 }
@@ -458,15 +515,15 @@ impl<const N: usize> Channel<N> {
         }
     }
 
-    pub(crate) fn credit(&mut self, seq: u64, second: &Vector<N>, dt_send: f64) {
-        if let Channel::Wave(w) = self {
-            w.credit(seq, second, dt_send);
-        }
-    }
-
     pub(crate) fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
         if let Channel::Wave(w) = self {
             w.credit_through(seq, sent_energy);
+        }
+    }
+
+    pub(crate) fn new_sender_session(&mut self) {
+        if let Channel::Wave(w) = self {
+            w.new_sender_session();
         }
     }
 

@@ -92,6 +92,9 @@ pub struct Step<const N: usize> {
     /// of the tick for a state exchange; `(q, outgoing wave)` for a wave exchange (a zero wave
     /// under [`Drive::Safe`]).
     pub sent: JointSample<N>,
+    /// A wave exchange's `E_sent` through this tick's outgoing wave (what a wave datagram claims);
+    /// `None` for a state exchange.
+    pub sent_energy: Option<Vector<N>>,
 }
 
 /// A side: plant, controller, its half of the link, the tick period and, optionally, a sensor
@@ -155,19 +158,23 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         }
     }
 
-    /// One received sample, once by sequence, with the sender's period: a wave channel's energy
-    /// guard is credited with its wave (a no-op for a state exchange). A node calls it for every
-    /// accepted fresh datagram, before the tick.
-    pub fn credit(&mut self, seq: u64, sample: &JointSample<N>, dt_send: f64) {
-        self.channel.credit(seq, &sample.qd, dt_send);
-    }
-
-    /// Every sample through `seq` at once, from the sender's cumulative sent energy through it (a
-    /// no-op for a state exchange). The simulation, which knows that energy exactly, calls it with
-    /// the newest qualifying sample, before the tick. Use one of the two crediting methods per
-    /// side, not both.
+    /// Every sample through `seq` at once, from the sender's cumulative sent energy through it
+    /// (its claim, [`crate::exchange::WaveReceiver::credit_through`]; a no-op for a state
+    /// exchange). The simulation and the nodes call it with the newest sample taken, before the
+    /// tick.
     pub fn credit_through(&mut self, seq: u64, sent_energy: &Vector<N>) {
         self.channel.credit_through(seq, sent_energy);
+    }
+
+    /// The other side restarted (a new session): its claims and sequences start again (a no-op
+    /// for a state exchange).
+    pub fn new_sender_session(&mut self) {
+        self.channel.new_sender_session();
+    }
+
+    /// The largest wave a genuine sender sends (`None` for a state exchange).
+    pub fn wave_bound(&self) -> Option<f64> {
+        self.channel.wave().map(|w| w.wave_bound())
     }
 
     /// Step the plant over one period at `t` with a held torque and no control (a node's coasting
@@ -235,6 +242,7 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
         if let Some(s) = &mut self.sensor {
             s.measure(&self.plant.state.q);
         }
-        Ok(Step { record, sent })
+        let sent_energy = self.channel.wave().map(|w| w.sent());
+        Ok(Step { record, sent, sent_energy })
     }
 }

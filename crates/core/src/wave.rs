@@ -28,7 +28,7 @@ use crate::math::Vector;
 use crate::robot::Robot;
 use crate::side::SideName;
 
-pub use crate::exchange::{delay_rate, DelayGain, WaveChannel, WaveLink, WaveReceiver, ESTIMATOR_WINDOW};
+pub use crate::exchange::{delay_rate, wave_bound, DelayGain, WaveChannel, WaveLink, WaveReceiver, ESTIMATOR_WINDOW};
 
 /// Gains of the wave-variable scheme (one table for both sides: `b` must be the same on both;
 /// `b_ml` is used by the master only, `k_l`, `b_l`, `lambda` by the slave only).
@@ -135,6 +135,12 @@ pub struct WaveTick<const N: usize> {
 ///
 /// State: on the slave the reference `q_sd` (`None` until the first update, when it starts at the
 /// observed `q_s`).
+///
+/// The outgoing wave saturates at the link's wave bound ([`WaveController::with_wave_bound`],
+/// infinite unless set): a wave beyond it stands for an effort the actuators cannot produce at a
+/// speed the joints do not reach. Saturating a wave only takes energy out of the channel (what
+/// enters is `1/2 u^2 dt` of the wave sent, less than the port delivered), so it keeps the scheme
+/// passive.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WaveController<const N: usize, R> {
     pub role: SideName,
@@ -149,8 +155,21 @@ impl<const N: usize, R: Robot<N>> WaveController<N, R> {
     /// `incoming`: the profile of the direction this side *receives* (the master: slave-to-master
     /// `T_s`; the slave: `T_m`), used by [`DelayGain::Profile`].
     pub fn new(role: SideName, gains: WaveGains, tau_max: f64, nominal: R, incoming: DelayProfile) -> Self {
-        let link = WaveLink { mode: gains.delay_gain, f_max: gains.f_max, guard: gains.guard, incoming };
+        let link = WaveLink {
+            mode: gains.delay_gain,
+            f_max: gains.f_max,
+            guard: gains.guard,
+            wave_bound: f64::INFINITY,
+            incoming,
+        };
         WaveController { role, gains, tau_max, nominal, link, reference: None }
+    }
+
+    /// This controller with its outgoing waves saturated at `bound` per joint (sqrt(W)), which
+    /// its link declares to the receiver (see [`crate::exchange::wave_bound`]).
+    pub fn with_wave_bound(mut self, bound: f64) -> Self {
+        self.link.wave_bound = bound;
+        self
     }
 
     /// The slave's reference `q_sd` (`None` on the master and before the first update).
@@ -192,7 +211,17 @@ impl<const N: usize, R: Robot<N>> Controller<N> for WaveController<N, R> {
 
     fn command(&self, obs: &Observation<N>) -> Command<N> {
         let tick = self.evaluate(obs);
-        Command { wave: tick.outgoing, ..actuate(&tick.tau_des, self.tau_max) }
+        let w = self.link.wave_bound;
+        let wave = tick.outgoing.map(|x| {
+            if x > w {
+                w
+            } else if x < -w {
+                -w
+            } else {
+                x
+            }
+        });
+        Command { wave, ..actuate(&tick.tau_des, self.tau_max) }
     }
 
     /// On the slave, moves the reference: `q_sd += dt (xd_sd + lambda (q_m^d - q_sd))`,

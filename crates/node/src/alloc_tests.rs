@@ -1,8 +1,10 @@
-//! A node's tick allocates nothing: a counting global allocator, armed only on the test's thread
-//! and for the span of the tick, over thousands of ticks with real loopback traffic in (valid
-//! authenticated, unauthenticated and malformed datagrams) and out, with the watchdog running:
-//! the whole shell (socket, core, row and event queues), state and wave exchanges, with and
-//! without the sensor model.
+//! A node's tick allocates nothing, and neither does its receiver per datagram: a counting
+//! global allocator, armed only on the test's thread and for the span of the receiver's reads and
+//! of the tick, over thousands of ticks with real loopback traffic in (valid authenticated,
+//! unauthenticated and malformed datagrams) and out, with the watchdog running: the whole shell
+//! (socket, receiver, slot, core, row and event queues), state and wave exchanges, with and
+//! without the sensor model. (The receiver runs on the test's thread here, between ticks, as its
+//! thread would.)
 //!
 //! The allocator is global to the crate's test binary, whose tests run on parallel threads. The
 //! count is therefore kept per thread (a thread-local `Option<u64>`: `None` when not armed), so
@@ -22,6 +24,7 @@ use teleop_rt::TickSlot;
 use teleop_scenario::{Scenario, Setup};
 use teleop_wire::{encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
 
+use crate::link::{HeardSlot, Receiver};
 use crate::node::NodeTick;
 use crate::tick::{CoreConfig, NodeCore};
 
@@ -105,7 +108,13 @@ fn slave_datagram(kind: Kind, k: u64, key: Option<&Key>, buf: &mut [u8; MAX_DATA
     let second = if kind == Kind::SlaveWave { [0.05 * t.cos(), 0.02, 0.0] } else { [0.0; 3] };
     let msg = StateMessage::new(kind, 99, k, k * PERIOD_NS, &[0.1 * t.sin(), 0.1, -0.1], &second)
         .expect("valid")
-        .echoing(MASTER_SESSION);
+        .echoing(MASTER_SESSION, 0);
+    let msg = if kind == Kind::SlaveWave {
+        let e = 0.5 * 0.05f64.powi(2) * (k + 1) as f64 * PERIOD_NS as f64 * 1e-9;
+        msg.with_energy(&[e, 0.0, 0.0]).expect("3 joints")
+    } else {
+        msg
+    };
     match key {
         Some(key) => encode_authenticated(&msg, key, buf).expect("fits"),
         None => encode(&msg, buf).expect("fits"),
@@ -132,12 +141,17 @@ fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
         accept_from: None,
         key: Some(key.clone()),
     };
-    let core = NodeCore::<3, Phantom>::new(&s, sides, s.require_controller(controller).expect("has it"), config);
+    let (core, endpoint) =
+        NodeCore::<3, Phantom>::new(&s, sides, s.require_controller(controller).expect("has it"), config);
     let dir = tempfile::tempdir().expect("temp dir");
     let header = core.columns().header();
     let (rows, writer) = teleop_record::rows::spawn(&dir.path().join("samples.csv"), header, 1 << 14).expect("writer");
     let (events_tx, events) = crossbeam_channel::bounded(1024);
-    let mut node = NodeTick::new(core, node_sock, rows, events_tx).expect("node");
+    let slot = Arc::new(HeardSlot::new(endpoint.snapshot()));
+    let rx_sock = node_sock.try_clone().expect("clone");
+    rx_sock.set_nonblocking(true).expect("non-blocking");
+    let mut receiver = Receiver::new(rx_sock, endpoint, slot.clone());
+    let mut node = NodeTick::new(core, node_sock, slot, rows, events_tx).expect("node");
     let other = if kind == Kind::SlaveWave { Kind::SlaveState } else { Kind::SlaveWave };
     let mut buf = [0u8; MAX_DATAGRAM];
     let (mut counted, mut allocations) = (0u64, 0u64);
@@ -153,19 +167,25 @@ fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
         }
         let skipped = u64::from(k % 1000 == 999);
         let slot = TickSlot { index: k, deadline_ns: k * PERIOD_NS, lateness_ns: 1_000, skipped };
+        let now = k * PERIOD_NS + 1_000;
+        let receive = |receiver: &mut Receiver<3>| while receiver.receive_one(|| now) {};
         if k >= 500 {
-            let ((), n) = counting(|| node.tick(slot, k * PERIOD_NS + 1_000));
+            let ((), n) = counting(|| {
+                receive(&mut receiver);
+                node.tick(slot, now)
+            });
             allocations += n;
             counted += 1;
         } else {
-            node.tick(slot, k * PERIOD_NS + 1_000);
+            receive(&mut receiver);
+            node.tick(slot, now);
         }
         while events.try_recv().is_ok() {}
     }
     assert_eq!(allocations, 0, "{scenario} {controller}: {allocations} allocations in {counted} ticks");
     // The ticks did real work: datagrams were received, garbage and strangers rejected, rows
     // written.
-    let summary = node.summary();
+    let summary = node.summary(receiver.endpoint());
     let p = &summary.packets;
     assert!(p.received > 5000, "{p:?}");
     assert!(p.rejected_by_reason.unauthenticated > 800 && p.rejected_by_reason.kind > 800, "{p:?}");

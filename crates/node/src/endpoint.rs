@@ -1,11 +1,12 @@
-//! The link's protocol state without a socket, after quinn-proto's shape: bytes and the time in
-//! ([`Endpoint::handle`]), datagrams out ([`Endpoint::transmit`]), counters and the newest remote
-//! sample to read. The checks on every datagram, the session handshake, the sequence window,
-//! anti-replay and the rejection reasons live here; [`crate::link::Link`] only moves bytes
-//! between this and a socket.
+//! The link's protocol state without a socket, after quinn-proto's shape, in two halves. The
+//! receiving half, [`Endpoint`]: bytes and the time in ([`Endpoint::handle`]), counters and a
+//! [`Heard`] snapshot out (the newest remote sample, what to echo); the checks on every datagram,
+//! the session handshake and its challenge, the sequence window, anti-replay and the rejection
+//! reasons live here. The sending half, [`Outbox`]: sequence numbers and encoding. The node's
+//! receiver thread runs the first on every datagram, its tick the second ([`crate::link`]).
 //!
-//! Nothing here allocates, blocks or reads a clock: the real-time tick calls it, and unit tests
-//! drive it with plain byte arrays and made-up times.
+//! Nothing here allocates, blocks or reads a clock: unit tests drive it with plain byte arrays
+//! and made-up times.
 
 use std::net::SocketAddr;
 
@@ -17,9 +18,9 @@ use crate::plausible::Bounds;
 use crate::receiver::{Arrival, SequenceTracker, StreamCounts};
 use crate::summary::PacketSummary;
 
-/// How many replaced peer sessions are remembered (and refused as `old_session`): datagrams of a
-/// replaced session echo this node's current session too (they were sent, or recorded, in this
-/// run), so the echo alone would let them re-adopt it.
+/// How many replaced peer sessions are remembered to be counted as `old_session`: diagnostics
+/// only, since a datagram of any replaced session echoes an earlier challenge of this node and
+/// cannot be adopted (it is `unproven_session` once its session has left this memory).
 pub const OLD_SESSIONS: usize = 16;
 
 /// How far (in sequence numbers) a datagram may lead the newest accepted one beyond two per tick
@@ -36,9 +37,9 @@ pub enum Reject {
     /// Shorter than the header (and tag), or not the length of its joint count and flags.
     Length,
     Magic,
-    /// Protocol version 1 (the version before the session echo).
+    /// Protocol versions 1 and 2 (before the challenge).
     OldVersion,
-    /// Any version but 1 and 2.
+    /// Any version but 1, 2 and 3.
     Version,
     /// A key is configured and the datagram carries no tag.
     Unauthenticated,
@@ -53,11 +54,14 @@ pub enum Reject {
     JointCount,
     Flags,
     NonFinite,
-    /// A position outside the joint limits plus the margin, or a speed above the maximum.
+    /// A position outside the joint limits plus the margin, a speed above the maximum, or with a
+    /// wave kind a wave above the wave bound or an `E_sent` below 0 or above what the bound
+    /// allows.
     Implausible,
     /// From a peer session that has since been replaced.
     OldSession,
-    /// From a peer session other than the adopted one that does not echo this node's session.
+    /// From a peer session other than the adopted one that does not echo this node's session and
+    /// current challenge.
     UnprovenSession,
     /// Keyed: its sequence is not above the newest accepted (anti-replay).
     Replay,
@@ -116,7 +120,7 @@ impl From<DecodeError> for Reject {
         match e {
             DecodeError::TooShort { .. } | DecodeError::BadLength { .. } => Reject::Length,
             DecodeError::BadMagic { .. } => Reject::Magic,
-            DecodeError::OldVersion => Reject::OldVersion,
+            DecodeError::OldVersion { .. } => Reject::OldVersion,
             DecodeError::BadVersion { .. } => Reject::Version,
             DecodeError::Unauthenticated => Reject::Unauthenticated,
             DecodeError::BadTag => Reject::BadTag,
@@ -217,8 +221,8 @@ pub enum Received {
     /// first one, or the peer restarted).
     Stream { arrival: Arrival, new_session: Option<u64> },
     /// Before any peer session is adopted, from a session that has not proved itself yet (it does
-    /// not echo this node's session): heard, so that this node's next datagrams echo it, but not
-    /// used (`packets.handshake`).
+    /// not echo this node's session and challenge): heard, so that this node's next datagrams
+    /// echo it, but not used (`packets.handshake`).
     Handshake,
 }
 
@@ -237,7 +241,8 @@ impl Received {
     }
 }
 
-/// What the datagrams handled in one tick amount to (the watchdog's input and the log events).
+/// What the datagrams handled since the last look amount to (the watchdog's input and the log
+/// events).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PollOutcome {
     /// At least one datagram replaced the remote sample.
@@ -266,9 +271,72 @@ impl PollOutcome {
             }
         }
     }
+
+    /// Fold in a later outcome.
+    pub fn merge(&mut self, later: PollOutcome) {
+        self.fresh |= later.fresh;
+        self.last_reject = later.last_reject.or(self.last_reject);
+        self.rejected.0 |= later.rejected.0;
+        self.new_session = later.new_session.or(self.new_session);
+    }
 }
 
-/// A datagram to send: the first `len` bytes of the buffer given to [`Endpoint::transmit`].
+/// What this node's datagrams echo: the peer session it has heard and that session's challenge
+/// (PROTOCOL.md, "Sessions"). All zero before anything was heard.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Echo {
+    pub session: u64,
+    pub challenge: u32,
+}
+
+/// What the tick needs of the receiving half, as one `Copy` value: the outcome of the datagrams
+/// handled since the last [`Endpoint::take_heard`], the newest remote sample and what the next
+/// datagram sent must carry. A receiver thread hands it to the tick through a slot
+/// ([`Heard::absorb`], [`Heard::take`]); the tick reads nothing else of the link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Heard<const N: usize> {
+    pub poll: PollOutcome,
+    /// The newest remote sample (the peer's initial state before any arrived).
+    pub remote: JointSample<N>,
+    /// With a wave kind, the newest sample's `E_sent` per joint (the sender's claim).
+    pub remote_energy: Option<Vector<N>>,
+    /// Sender timestamp of the newest remote sample.
+    pub remote_timestamp_ns: Option<u64>,
+    /// Sequence number of the newest remote sample (within its session).
+    pub remote_sequence: Option<u64>,
+    /// What this node's datagrams echo.
+    pub echo: Echo,
+    /// This node's challenge: how many peer sessions it has adopted.
+    pub challenge: u32,
+    /// Rejections so far, all reasons and `unexpected_tag` alone (for the log events).
+    pub rejected_total: u64,
+    pub unexpected_tag_total: u64,
+}
+
+impl<const N: usize> Heard<N> {
+    /// Fold a newer snapshot into this one: the outcomes add up, the rest is the newer's.
+    pub fn absorb(&mut self, newer: Heard<N>) {
+        let mut poll = self.poll;
+        poll.merge(newer.poll);
+        *self = newer;
+        self.poll = poll;
+    }
+
+    /// This snapshot with no outcome: nothing new heard.
+    pub fn without_news(&self) -> Heard<N> {
+        Heard { poll: PollOutcome::default(), ..*self }
+    }
+
+    /// This snapshot, leaving the outcome empty (the rest stays: the remote sample is still the
+    /// newest).
+    pub fn take(&mut self) -> Heard<N> {
+        let h = *self;
+        self.poll = PollOutcome::default();
+        h
+    }
+}
+
+/// A datagram to send: the first `len` bytes of the buffer given to [`Outbox::transmit`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Transmit {
     pub destination: SocketAddr,
@@ -289,28 +357,42 @@ pub struct LinkConfig {
     /// a strictly increasing sequence per session. Without, a tagged datagram is refused.
     pub key: Option<Key>,
     /// The tick period (ns): the peer sends at most one datagram per tick, which bounds how far
-    /// its sequence can advance in a given time.
+    /// its sequence can advance in a given time, and a wave sender's energy.
     pub period_ns: u64,
+    /// With a wave exchange, the largest wave a genuine peer sends per joint (sqrt(W),
+    /// [`teleop_core::wave::wave_bound`] of the scenario); infinite for a state exchange.
+    pub wave_bound: f64,
 }
 
-/// The link's protocol state for a robot of `N` joints: no socket, no clock, no allocation.
+impl LinkConfig {
+    /// The most `E_sent` a genuine wave sender can claim per joint with sequence `seq`: `seq + 1`
+    /// ticks of the largest wave, `(seq + 1) 1/2 w_max^2 dt`, plus a relative 1e-9 for rounding.
+    pub fn energy_bound(&self, seq: u64) -> f64 {
+        let dt = self.period_ns as f64 * 1e-9;
+        (seq as f64 + 1.0) * 0.5 * self.wave_bound * self.wave_bound * dt * (1.0 + 1e-9)
+    }
+}
+
+/// The receiving half of the link's protocol state for a robot of `N` joints: no socket, no
+/// clock, no allocation. The sending half is [`Outbox`].
 #[derive(Debug, Clone)]
 pub struct Endpoint<const N: usize> {
     config: LinkConfig,
     peer_kind: Kind,
     bounds: Bounds<N>,
-    next_seq: u64,
-    sent: u64,
-    send_errors: u64,
     /// The adopted peer session.
     peer_session: Option<u64>,
-    /// Before any adoption: the session of the newest handshake datagram (what this node echoes).
-    heard: u64,
-    /// Sessions the peer has replaced (a ring of the last [`OLD_SESSIONS`]): their datagrams
-    /// are dropped.
+    /// The adopted session's challenge, as its newest accepted datagram carries it.
+    peer_challenge: u32,
+    /// Before any adoption: the session and challenge of the newest handshake datagram (what
+    /// this node echoes).
+    heard: Echo,
+    /// The last [`OLD_SESSIONS`] sessions the peer has replaced, in a ring: their datagrams are
+    /// counted as `old_session` (diagnostics only: the challenge alone keeps them out).
     old_sessions: [u64; OLD_SESSIONS],
     old_len: usize,
     old_next: usize,
+    /// Peer sessions adopted so far; as `u32` (wrapping), this node's challenge.
     sessions_seen: u64,
     handshake: u64,
     tracker: SequenceTracker,
@@ -318,9 +400,12 @@ pub struct Endpoint<const N: usize> {
     past: StreamCounts,
     rejections: Rejections,
     remote: JointSample<N>,
+    remote_energy: Option<Vector<N>>,
     remote_timestamp_ns: Option<u64>,
     remote_received_ns: Option<u64>,
     remote_sequence: Option<u64>,
+    /// The outcome of the datagrams handled since the last [`Endpoint::take_heard`].
+    poll: PollOutcome,
 }
 
 /// What the session check made of a datagram.
@@ -342,11 +427,9 @@ impl<const N: usize> Endpoint<N> {
             config,
             peer_kind,
             bounds,
-            next_seq: 0,
-            sent: 0,
-            send_errors: 0,
             peer_session: None,
-            heard: 0,
+            peer_challenge: 0,
+            heard: Echo::default(),
             old_sessions: [0; OLD_SESSIONS],
             old_len: 0,
             old_next: 0,
@@ -356,9 +439,11 @@ impl<const N: usize> Endpoint<N> {
             past: StreamCounts::default(),
             rejections: Rejections::default(),
             remote: initial_remote,
+            remote_energy: None,
             remote_timestamp_ns: None,
             remote_received_ns: None,
             remote_sequence: None,
+            poll: PollOutcome::default(),
         }
     }
 
@@ -375,6 +460,7 @@ impl<const N: usize> Endpoint<N> {
             Ok(Received::Handshake) => self.handshake += 1,
             Ok(Received::Stream { .. }) => {}
         }
+        self.poll.absorb(result);
         result
     }
 
@@ -395,14 +481,15 @@ impl<const N: usize> Endpoint<N> {
         };
         let expect = Expect { auth, kind: Some(self.peer_kind), joints: Some(N) };
         let msg = decode_with(bytes, &expect).map_err(Reject::from)?;
-        // 11. Plausibility: every position within the limits plus the margin, every speed below
-        // the maximum.
-        if self.bounds.check(msg.q(), msg.qd()).is_err() {
+        // 11. Plausibility: every position within the limits plus the margin; every speed below
+        // the maximum, or with a wave kind every wave within the wave bound and every `E_sent`
+        // between 0 and what that bound allows by this sequence.
+        if !self.plausible(&msg) {
             return Err(Reject::Implausible);
         }
         // 12. The session: the adopted one, a replaced one, or one that proves it has heard this
-        // run (it echoes this node's session) and is adopted; before any adoption, one that does
-        // not is the handshake.
+        // node since its last adoption (it echoes this node's session and challenge) and is
+        // adopted; before any adoption, one that does not is the handshake.
         let session = self.session(&msg)?;
         // 13. The sequence, within the adopted session (a newly adopted one starts its window
         // with this datagram).
@@ -416,7 +503,7 @@ impl<const N: usize> Endpoint<N> {
         }
         let new_session = match session {
             Session::Handshake => {
-                self.heard = msg.session_id;
+                self.heard = Echo { session: msg.session_id, challenge: msg.challenge };
                 return Ok(Received::Handshake);
             }
             Session::Current => None,
@@ -440,11 +527,25 @@ impl<const N: usize> Endpoint<N> {
                 q: Vector::<N>::from_fn(|i, _| msg.q()[i]),
                 qd: Vector::<N>::from_fn(|i, _| msg.qd()[i]),
             };
+            self.remote_energy = msg.kind.is_wave().then(|| Vector::<N>::from_fn(|i, _| msg.energy()[i]));
             self.remote_timestamp_ns = Some(msg.timestamp_ns);
             self.remote_received_ns = Some(now_ns);
             self.remote_sequence = Some(msg.sequence);
+            self.peer_challenge = msg.challenge;
         }
         Ok(Received::Stream { arrival, new_session })
+    }
+
+    /// Check 11 of [`Endpoint::accept`].
+    fn plausible(&self, msg: &StateMessage) -> bool {
+        if !msg.kind.is_wave() {
+            return self.bounds.check(msg.q(), msg.qd()).is_ok();
+        }
+        let w = self.config.wave_bound;
+        let e_max = self.config.energy_bound(msg.sequence);
+        self.bounds.check(msg.q(), &[]).is_ok()
+            && msg.qd().iter().all(|x| (-w..=w).contains(x))
+            && msg.energy().iter().all(|e| (0.0..=e_max).contains(e))
     }
 
     /// Check 12 of [`Endpoint::accept`], without changing anything.
@@ -455,9 +556,12 @@ impl<const N: usize> Endpoint<N> {
         if self.old_sessions[..self.old_len].contains(&msg.session_id) {
             return Err(Reject::OldSession);
         }
-        // The proof: the sender has heard this node's current run. A recording from an earlier
-        // run echoes an earlier session id of this node; an off-path spoofer knows none.
-        if msg.echo_session != 0 && msg.echo_session == self.config.session_id {
+        // The proof: the sender has heard this node's current run since this node's last
+        // adoption. A recording from an earlier run echoes an earlier session id of this node; a
+        // datagram of a session this node replaced echoes an earlier challenge; an off-path
+        // spoofer knows neither.
+        if msg.echo_session != 0 && msg.echo_session == self.config.session_id && msg.echo_challenge == self.challenge()
+        {
             return Ok(Session::Adopted { replacing: self.peer_session });
         }
         match self.peer_session {
@@ -473,56 +577,50 @@ impl<const N: usize> Endpoint<N> {
         (since / self.config.period_ns.max(1)).saturating_mul(2).saturating_add(SEQUENCE_SLACK)
     }
 
-    /// The session this node's datagrams echo: the adopted peer session, or before any, the
-    /// newest heard in the handshake (0 before anything was heard).
-    pub fn echo(&self) -> u64 {
-        self.peer_session.unwrap_or(self.heard)
-    }
-
-    /// Encode this side's state into `buf` (tagged when keyed, echoing [`Endpoint::echo`]),
-    /// taking the next sequence number. Returns where to send the first `len` bytes, or `None`
-    /// (counted as a send error) when the state cannot be encoded (`buf` too small: use
-    /// [`teleop_wire::MAX_DATAGRAM`]). Report the socket's verdict with [`Endpoint::record_send`].
-    pub fn transmit(&mut self, sample: &JointSample<N>, timestamp_ns: u64, buf: &mut [u8]) -> Option<Transmit> {
-        let Some(msg) = StateMessage::new(
-            self.config.own_kind,
-            self.config.session_id,
-            self.next_seq,
-            timestamp_ns,
-            sample.q.as_slice(),
-            sample.qd.as_slice(),
-        ) else {
-            self.send_errors += 1;
-            return None;
-        };
-        let msg = msg.echoing(self.echo());
-        self.next_seq += 1;
-        let encoded = match &self.config.key {
-            Some(k) => encode_authenticated(&msg, k, buf),
-            None => encode(&msg, buf),
-        };
-        match encoded {
-            Ok(len) => Some(Transmit { destination: self.config.peer, len }),
-            Err(_) => {
-                self.send_errors += 1;
-                None
-            }
+    /// What this node's datagrams echo: the adopted peer session and its challenge, or before
+    /// any adoption, the newest heard in the handshake (zeros before anything was heard).
+    pub fn echo(&self) -> Echo {
+        match self.peer_session {
+            Some(session) => Echo { session, challenge: self.peer_challenge },
+            None => self.heard,
         }
     }
 
-    /// Whether the datagram of the last [`Endpoint::transmit`] left (peer unreachable, buffer
-    /// full: a send error).
-    pub fn record_send(&mut self, delivered: bool) {
-        if delivered {
-            self.sent += 1;
-        } else {
-            self.send_errors += 1;
+    /// This node's challenge: the number of peer sessions adopted, as `u32` (wrapping).
+    pub fn challenge(&self) -> u32 {
+        self.sessions_seen as u32
+    }
+
+    /// The snapshot the tick reads, with the outcome since the last call (which starts again).
+    pub fn take_heard(&mut self) -> Heard<N> {
+        let heard = self.snapshot();
+        self.poll = PollOutcome::default();
+        heard
+    }
+
+    /// The snapshot [`Endpoint::take_heard`] would give, leaving the outcome as it is.
+    pub fn snapshot(&self) -> Heard<N> {
+        Heard {
+            poll: self.poll,
+            remote: self.remote,
+            remote_energy: self.remote_energy,
+            remote_timestamp_ns: self.remote_timestamp_ns,
+            remote_sequence: self.remote_sequence,
+            echo: self.echo(),
+            challenge: self.challenge(),
+            rejected_total: self.rejections.total(),
+            unexpected_tag_total: self.rejections.unexpected_tag,
         }
     }
 
     /// The newest remote sample (the peer's initial state before any arrived).
     pub fn remote(&self) -> &JointSample<N> {
         &self.remote
+    }
+
+    /// With a wave kind, `E_sent` of the newest remote sample.
+    pub fn remote_energy(&self) -> Option<&Vector<N>> {
+        self.remote_energy.as_ref()
     }
 
     /// Sender timestamp of the newest remote sample.
@@ -543,11 +641,6 @@ impl<const N: usize> Endpoint<N> {
     /// The adopted peer session.
     pub fn peer_session(&self) -> Option<u64> {
         self.peer_session
-    }
-
-    /// The sequence number the next datagram sent will carry.
-    pub fn next_sequence(&self) -> u64 {
-        self.next_seq
     }
 
     /// Stream counts over every peer session so far.
@@ -571,12 +664,12 @@ impl<const N: usize> Endpoint<N> {
         self.tracker.success_rate_last_100()
     }
 
-    /// Packet counters for `summary.json`.
-    pub fn packet_summary(&self) -> PacketSummary {
+    /// Packet counters for `summary.json`, with the sending half's.
+    pub fn packet_summary(&self, outbox: &Outbox) -> PacketSummary {
         let c = self.counts();
         PacketSummary {
-            sent: self.sent,
-            send_errors: self.send_errors,
+            sent: outbox.sent,
+            send_errors: outbox.send_errors,
             received: c.received,
             lost: c.lost,
             duplicate: c.duplicate,
@@ -586,7 +679,100 @@ impl<const N: usize> Endpoint<N> {
             rejected_by_reason: self.rejections,
             peer_sessions_seen: self.sessions_seen,
             authenticated: self.config.key.is_some(),
+            kernel_drops: None,
         }
+    }
+}
+
+/// The sending half of the link: sequence numbers, encoding (tagged with a key), the send
+/// counters. What a datagram echoes comes from the receiving half ([`Heard`]).
+#[derive(Debug, Clone)]
+pub struct Outbox {
+    kind: Kind,
+    session_id: u64,
+    peer: SocketAddr,
+    key: Option<Key>,
+    next_seq: u64,
+    sent: u64,
+    send_errors: u64,
+}
+
+impl Outbox {
+    /// The sending half of `config`.
+    pub fn new(config: &LinkConfig) -> Self {
+        Outbox {
+            kind: config.own_kind,
+            session_id: config.session_id,
+            peer: config.peer,
+            key: config.key.clone(),
+            next_seq: 0,
+            sent: 0,
+            send_errors: 0,
+        }
+    }
+
+    /// Encode this side's state into `buf` (tagged when keyed), echoing `heard.echo`, carrying
+    /// `heard.challenge` and with a wave kind `energy` (its `E_sent`; zeros if `None`), taking
+    /// the next sequence number. Returns where to send the first `len` bytes, or `None` (counted
+    /// as a send error) when the state cannot be encoded (`buf` too small: use
+    /// [`teleop_wire::MAX_DATAGRAM`]). Report the socket's verdict with [`Outbox::record_send`].
+    pub fn transmit<const N: usize>(
+        &mut self,
+        sample: &JointSample<N>,
+        energy: Option<&Vector<N>>,
+        timestamp_ns: u64,
+        heard: &Heard<N>,
+        buf: &mut [u8],
+    ) -> Option<Transmit> {
+        let msg = StateMessage::new(
+            self.kind,
+            self.session_id,
+            self.next_seq,
+            timestamp_ns,
+            sample.q.as_slice(),
+            sample.qd.as_slice(),
+        )
+        .map(|m| m.echoing(heard.echo.session, heard.echo.challenge).with_challenge(heard.challenge));
+        let msg = match (msg, energy) {
+            (Some(m), Some(e)) if self.kind.is_wave() => m.with_energy(e.as_slice()),
+            (m, _) => m,
+        };
+        let Some(msg) = msg else {
+            self.send_errors += 1;
+            return None;
+        };
+        self.next_seq += 1;
+        let encoded = match &self.key {
+            Some(k) => encode_authenticated(&msg, k, buf),
+            None => encode(&msg, buf),
+        };
+        match encoded {
+            Ok(len) => Some(Transmit { destination: self.peer, len }),
+            Err(_) => {
+                self.send_errors += 1;
+                None
+            }
+        }
+    }
+
+    /// Whether the datagram of the last [`Outbox::transmit`] left (peer unreachable, buffer
+    /// full: a send error).
+    pub fn record_send(&mut self, delivered: bool) {
+        if delivered {
+            self.sent += 1;
+        } else {
+            self.send_errors += 1;
+        }
+    }
+
+    /// The sequence number the next datagram sent will carry.
+    pub fn next_sequence(&self) -> u64 {
+        self.next_seq
+    }
+
+    /// Datagrams the socket took so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
     }
 }
 
@@ -622,13 +808,54 @@ mod tests {
     }
 
     fn config(session_id: u64, own_kind: Kind, key: Option<Key>, accept_from: Option<SocketAddr>) -> LinkConfig {
-        LinkConfig { own_kind, session_id, peer: peer(), accept_from, key, period_ns: P }
+        LinkConfig { own_kind, session_id, peer: peer(), accept_from, key, period_ns: P, wave_bound: WAVE_BOUND }
+    }
+
+    /// The PHANToM scenarios' wave bound (b = 0.2, 20 rad/s, 0.2 Nm).
+    const WAVE_BOUND: f64 = 6.640783086353597;
+
+    /// Both halves of one node's link, as the node keeps them: what the endpoint heard is what
+    /// the outbox echoes.
+    #[derive(Debug, Clone)]
+    struct Peer {
+        e: Endpoint<3>,
+        o: Outbox,
+    }
+
+    impl Peer {
+        fn new(config: LinkConfig) -> Peer {
+            let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
+            let o = Outbox::new(&config);
+            Peer { e: Endpoint::new(config, initial, bounds()), o }
+        }
+
+        /// The node's send path: the sample, echoing what was heard so far.
+        fn transmit(&mut self, sample: &JointSample<3>, timestamp_ns: u64, buf: &mut [u8]) -> Option<Transmit> {
+            let heard = self.e.snapshot();
+            self.o.transmit(sample, None, timestamp_ns, &heard, buf)
+        }
+
+        fn packet_summary(&self) -> PacketSummary {
+            self.e.packet_summary(&self.o)
+        }
+    }
+
+    impl std::ops::Deref for Peer {
+        type Target = Endpoint<3>;
+        fn deref(&self) -> &Endpoint<3> {
+            &self.e
+        }
+    }
+
+    impl std::ops::DerefMut for Peer {
+        fn deref_mut(&mut self) -> &mut Endpoint<3> {
+            &mut self.e
+        }
     }
 
     /// A master's endpoint for 3 joints, session [`ME`].
-    fn endpoint(key: Option<Key>, accept_from: Option<SocketAddr>) -> Endpoint<3> {
-        let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-        Endpoint::new(config(ME, Kind::MasterState, key, accept_from), initial, bounds())
+    fn endpoint(key: Option<Key>, accept_from: Option<SocketAddr>) -> Peer {
+        Peer::new(config(ME, Kind::MasterState, key, accept_from))
     }
 
     /// The joint position the peer sends with sequence `seq` (to tell samples apart).
@@ -639,7 +866,7 @@ mod tests {
     fn message(kind: Kind, session: u64, seq: u64, echo: u64, q: &[f64]) -> StateMessage {
         StateMessage::new(kind, session, seq, seq.wrapping_mul(P), q, &vec![0.5; q.len()])
             .expect("valid message")
-            .echoing(echo)
+            .echoing(echo, 0)
     }
 
     fn bytes(msg: &StateMessage, key: Option<&Key>) -> Vec<u8> {
@@ -657,9 +884,16 @@ mod tests {
         bytes(&message(Kind::SlaveState, session, seq, echo, &[q_of(seq % 1000), 0.0, 0.0]), key)
     }
 
-    /// A slave state of `session` at `seq` that has heard this endpoint (echoes [`ME`]).
+    /// A slave state of `session` at `seq` that has heard this endpoint before its first
+    /// adoption (echoes [`ME`] and challenge 0).
     fn slave(session: u64, seq: u64, key: Option<&Key>) -> Vec<u8> {
         slave_echoing(session, seq, ME, key)
+    }
+
+    /// A slave state of `session` at `seq` that echoes [`ME`] and `challenge`.
+    fn slave_proving(session: u64, seq: u64, challenge: u32, key: Option<&Key>) -> Vec<u8> {
+        let msg = message(Kind::SlaveState, session, seq, ME, &[q_of(seq % 1000), 0.0, 0.0]);
+        bytes(&msg.echoing(ME, challenge), key)
     }
 
     /// `e` handles the datagram at the time its sequence was sent (no delay).
@@ -673,15 +907,15 @@ mod tests {
             assert_eq!(e.rejections().get(other), u64::from(other == r), "{other:?} after a {r:?}");
         }
         assert_eq!(e.rejections().total(), 1);
-        assert_eq!(e.packet_summary().received, 0);
+        assert_eq!(e.counts().received, 0);
     }
 
     /// One datagram, rejected for `reason` and counted under it alone.
-    fn rejects(mut e: Endpoint<3>, from: SocketAddr, datagram: &[u8], reason: Reject) {
+    fn rejects(mut e: Peer, from: SocketAddr, datagram: &[u8], reason: Reject) {
         assert_eq!(e.handle(0, from, datagram), Err(reason));
         only(reason, &e);
         assert_eq!(e.peer_session(), None, "a rejected datagram opens no session");
-        assert_eq!(e.echo(), 0, "a rejected datagram is not heard");
+        assert_eq!(e.echo().session, 0, "a rejected datagram is not heard");
         assert_eq!(e.handshake(), 0);
     }
 
@@ -710,13 +944,15 @@ mod tests {
     }
 
     #[test]
-    fn rejects_version_1_and_others_apart() {
+    fn rejects_versions_1_and_2_and_others_apart() {
+        for old in [1, 2] {
+            let mut d = slave(A, 0, None);
+            d[4] = old;
+            rejects(endpoint(None, None), peer(), &d, Reject::OldVersion);
+            rejects(endpoint(Some(key()), None), peer(), &d, Reject::OldVersion);
+        }
         let mut d = slave(A, 0, None);
-        d[4] = 1;
-        rejects(endpoint(None, None), peer(), &d, Reject::OldVersion);
-        rejects(endpoint(Some(key()), None), peer(), &d, Reject::OldVersion);
-        let mut d = slave(A, 0, None);
-        d[4] = 3;
+        d[4] = 4;
         rejects(endpoint(None, None), peer(), &d, Reject::Version);
     }
 
@@ -740,7 +976,7 @@ mod tests {
             rejects(endpoint(None, None), peer(), &d, Reject::Kind);
         }
         let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-        let wave_master = || Endpoint::new(config(ME, Kind::MasterWave, None, None), initial, bounds());
+        let wave_master = || Peer::new(config(ME, Kind::MasterWave, None, None));
         rejects(wave_master(), peer(), &slave(A, 0, None), Reject::Kind);
         rejects(wave_master(), peer(), &bytes(&message(Kind::MasterWave, A, 0, ME, &[0.0; 3]), None), Reject::Kind);
         let mut e = wave_master();
@@ -755,6 +991,40 @@ mod tests {
             decode_with(&buf[..t.len], &Expect { auth: Auth::Plain, kind: None, joints: None }).map(|m| m.kind),
             Ok(Kind::MasterWave)
         );
+    }
+
+    /// A wave is implausible beyond the scenario's wave bound, and so is a claim of `E_sent`
+    /// below 0 or above what waves at that bound could have sent by the datagram's sequence.
+    #[test]
+    fn rejects_waves_beyond_the_bound_and_impossible_energy_claims() {
+        let wave = |seq: u64, w: f64, e: f64| {
+            let m = StateMessage::new(Kind::SlaveWave, A, seq, seq * P, &[0.0; 3], &[0.0, w, 0.0])
+                .expect("valid")
+                .echoing(ME, 0)
+                .with_energy(&[0.0, e, 0.0])
+                .expect("3 joints");
+            bytes(&m, None)
+        };
+        let wave_master = || Peer::new(config(ME, Kind::MasterWave, None, None));
+        let c = config(ME, Kind::MasterWave, None, None);
+        // Inside: the bound itself, and the most energy 11 ticks at the bound carry.
+        let mut e = wave_master();
+        assert!(e.handle(10 * P, peer(), &wave(10, WAVE_BOUND, c.energy_bound(10))).expect("plausible").is_fresh());
+        assert!(e.handle(11 * P, peer(), &wave(11, -WAVE_BOUND, 0.0)).expect("plausible").is_fresh());
+        assert_eq!(e.remote_energy(), Some(&Vector::<3>::zeros()));
+        // The attack of 19.9 sqrt(W) per joint, a wave just past the bound, a negative claim, a
+        // claim past the bound's energy: all implausible, counted, nothing used.
+        for d in [
+            wave(0, 19.9, 0.0),
+            wave(0, WAVE_BOUND * (1.0 + 1e-12), 0.0),
+            wave(0, 0.0, -1e-12),
+            wave(10, 0.0, c.energy_bound(10) * (1.0 + 1e-6)),
+            wave(0, 0.0, 1e300),
+        ] {
+            rejects(wave_master(), peer(), &d, Reject::Implausible);
+        }
+        // 0.5 * 6.64^2 * 0.002 * 11 = 0.485 J: the bound grows with the sequence.
+        assert!((c.energy_bound(10) - 0.5 * WAVE_BOUND * WAVE_BOUND * 0.002 * 11.0).abs() < 1e-9);
     }
 
     #[test]
@@ -830,7 +1100,8 @@ mod tests {
             assert!(endpoint(None, None).handle(0, peer(), &d).is_ok());
         }
         for v in [20.000001, -20.000001, 1e154] {
-            let m = StateMessage::new(Kind::SlaveState, A, 0, 0, &[0.0; 3], &[0.0, v, 0.0]).expect("valid").echoing(ME);
+            let m =
+                StateMessage::new(Kind::SlaveState, A, 0, 0, &[0.0; 3], &[0.0, v, 0.0]).expect("valid").echoing(ME, 0);
             rejects(endpoint(Some(key()), None), peer(), &bytes(&m, Some(&key())), Reject::Implausible);
         }
     }
@@ -913,7 +1184,7 @@ mod tests {
         let mut e = endpoint(None, None);
         let mut buf = [0u8; MAX_DATAGRAM];
         let sample = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-        let sent = |e: &mut Endpoint<3>, buf: &mut [u8; MAX_DATAGRAM]| {
+        let sent = |e: &mut Peer, buf: &mut [u8; MAX_DATAGRAM]| {
             let t = e.transmit(&sample, 0, buf).expect("encodes");
             decode_with(&buf[..t.len], &Expect { auth: Auth::Plain, kind: None, joints: None }).expect("decodes")
         };
@@ -928,7 +1199,7 @@ mod tests {
         assert_eq!((p.received, p.handshake, p.rejected, p.peer_sessions_seen), (0, 2, 0, 0));
         // Once A echoes this node, it is adopted.
         assert_eq!(e.handle(2 * P, peer(), &slave(A, 2, None)), stream(Arrival::Fresh, Some(A)));
-        assert_eq!((e.peer_session(), e.remote().q[0], e.echo()), (Some(A), q_of(2), A));
+        assert_eq!((e.peer_session(), e.remote().q[0], e.echo().session), (Some(A), q_of(2), A));
         // From then on, A's datagrams need no echo (it may have heard someone else meanwhile).
         assert_eq!(e.handle(3 * P, peer(), &slave_echoing(A, 3, 0x5555, None)), stream(Arrival::Fresh, None));
         let p = e.packet_summary();
@@ -940,18 +1211,17 @@ mod tests {
         let mut e = endpoint(None, None);
         e.handle(0, peer(), &slave_echoing(A, 0, 0, None)).expect("handshake");
         e.handle(0, peer(), &slave_echoing(B, 0, 0, None)).expect("handshake");
-        assert_eq!(e.echo(), B);
+        assert_eq!(e.echo().session, B);
         // Adopted: the echo stays the adopted session, whatever else is heard.
         e.handle(0, peer(), &slave(A, 1, None)).expect("A adopted");
         assert_eq!(e.handle(0, peer(), &slave_echoing(B, 1, 0, None)), Err(Reject::UnprovenSession));
-        assert_eq!(e.echo(), A);
+        assert_eq!(e.echo().session, A);
     }
 
     #[test]
     fn the_echo_zero_proves_nothing() {
         // An endpoint whose own session were 0 (a node never picks it) adopts nothing by echo 0.
-        let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-        let mut e = Endpoint::new(config(0, Kind::MasterState, None, None), initial, bounds());
+        let mut e = Peer::new(config(0, Kind::MasterState, None, None));
         assert_eq!(e.handle(0, peer(), &slave_echoing(A, 0, 0, None)), Ok(Received::Handshake));
         assert_eq!(e.peer_session(), None);
     }
@@ -966,8 +1236,7 @@ mod tests {
         for key in [None, Some(key())] {
             let d = 5u64;
             let mut m = endpoint(key.clone(), None);
-            let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-            let mut s = Endpoint::new(config(A, Kind::SlaveState, key.clone(), None), initial, bounds());
+            let mut s = Peer::new(config(A, Kind::SlaveState, key.clone(), None));
             let sample = JointSample { q: Vector::<3>::new(0.1, 0.1, -0.1), qd: Vector::<3>::zeros() };
             let (mut to_m, mut to_s) = (InFlight::new(), InFlight::new());
             let (mut m_first, mut s_first) = (None, None);
@@ -1003,9 +1272,7 @@ mod tests {
         // old slave's last datagrams are still in flight when the new one starts.
         let k = key();
         let d = 5u64;
-        let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
-        let slave_endpoint =
-            |session| Endpoint::new(config(session, Kind::SlaveState, Some(k.clone()), None), initial, bounds());
+        let slave_endpoint = |session| Peer::new(config(session, Kind::SlaveState, Some(k.clone()), None));
         let mut m = endpoint(Some(k.clone()), None);
         let mut s = slave_endpoint(A);
         let sample = JointSample { q: Vector::<3>::new(0.1, 0.1, -0.1), qd: Vector::<3>::zeros() };
@@ -1041,7 +1308,7 @@ mod tests {
         // The new slave hears the master at 110 (sending from then on, echoing it from 110 on):
         // the master adopts it at 110 + d and echoes it; that reaches the new slave at 110 + 2d.
         assert_eq!((m_fresh_from_b, s2_first), (Some(110 + d), Some(110 + 2 * d)));
-        assert_eq!((m.peer_session(), s.peer_session(), m.echo()), (Some(B), Some(ME), B));
+        assert_eq!((m.peer_session(), s.peer_session(), m.echo().session), (Some(B), Some(ME), B));
         let p = m.packet_summary();
         assert_eq!((p.peer_sessions_seen, p.rejected, p.handshake), (2, 0, d));
         // The new slave: handshake from 110 until the master's echo of it arrived.
@@ -1069,9 +1336,8 @@ mod tests {
         let k = key();
         let recording: Vec<Vec<u8>> = (0..50).map(|s| slave(A, s, Some(&k))).collect();
         // Run 2, a fresh process: a new session of this node, a live peer B.
-        let initial = JointSample { q: Vector::<3>::zeros(), qd: Vector::<3>::zeros() };
         const ME2: u64 = 0xbbbb;
-        let mut e = Endpoint::new(config(ME2, Kind::MasterState, Some(k.clone()), None), initial, bounds());
+        let mut e = Peer::new(config(ME2, Kind::MasterState, Some(k.clone()), None));
         // Replayed before the live peer is adopted: heard, not adopted.
         assert_eq!(e.handle(0, peer(), &recording[0]), Ok(Received::Handshake));
         let live = |s| slave_echoing(B, s, ME2, Some(&k));
@@ -1110,18 +1376,24 @@ mod tests {
         // The restarted peer, before it heard this node: refused (and not heard: this node keeps
         // echoing A until B proves itself).
         assert_eq!(e.handle(20 * P, peer(), &slave_echoing(B, 0, 0, Some(&k))), Err(Reject::UnprovenSession));
-        assert_eq!(e.echo(), A);
-        // It counts from 0 again: not a replay, since the session is new.
-        let restart = e.handle(21 * P, peer(), &slave(B, 1, Some(&k)));
+        assert_eq!(e.echo().session, A);
+        // Echoing this node's first challenge (0, before A) proves nothing any more: A was
+        // adopted since.
+        assert_eq!(e.handle(20 * P, peer(), &slave(B, 0, Some(&k))), Err(Reject::UnprovenSession));
+        // Echoing the current one (1) it is adopted. It counts from 0 again: not a replay, since
+        // the session is new.
+        assert_eq!(e.challenge(), 1);
+        let restart = e.handle(21 * P, peer(), &slave_proving(B, 1, 1, Some(&k)));
         assert_eq!(restart, stream(Arrival::Fresh, Some(B)));
-        assert_eq!((e.peer_session(), e.echo()), (Some(B), B));
+        assert_eq!((e.peer_session(), e.echo().session), (Some(B), B));
         assert_eq!(e.remote().q[0], q_of(1));
         assert_eq!(e.remote_timestamp_ns(), Some(P));
         assert_eq!(e.remote_received_ns(), Some(21 * P));
         e.handle(22 * P, peer(), &slave(B, 2, Some(&k))).expect("B");
         let p = e.packet_summary();
         // A: 6 received, 5 lost (3, 6..=9); B: 2 received.
-        assert_eq!((p.received, p.lost, p.peer_sessions_seen, p.rejected), (8, 5, 2, 1));
+        assert_eq!((p.received, p.lost, p.peer_sessions_seen, p.rejected), (8, 5, 2, 2));
+        assert_eq!(e.challenge(), 2);
         // Its sequence window is B's alone.
         assert_eq!(e.success_rate_last_100(), 1.0);
         // A's datagrams still in flight (they echo this node too): refused as old_session.
@@ -1130,18 +1402,38 @@ mod tests {
     }
 
     #[test]
-    fn only_the_last_16_replaced_sessions_are_remembered() {
-        let mut e = endpoint(None, None);
-        for s in 0..=OLD_SESSIONS as u64 + 1 {
-            e.handle(s, peer(), &slave(100 + s, 0, None)).expect("new session");
+    fn a_replaced_session_is_never_adopted_again_however_many_restarts_ago() {
+        for key in [None, Some(key())] {
+            let k = key.as_ref();
+            let mut e = endpoint(key.clone(), None);
+            // 18 peer sessions, 100..=117, each adopted on the challenge of its time (i), then
+            // streaming echoing the challenge after its adoption (i + 1), as a real peer does.
+            let mut last = Vec::new();
+            for (i, s) in (100..=117u64).enumerate() {
+                let i = i as u32;
+                let t = 10 * i as u64 * P;
+                assert_eq!(e.handle(t, peer(), &slave_proving(s, 0, i, k)), stream(Arrival::Fresh, Some(s)));
+                for seq in 1..=3 {
+                    let d = slave_proving(s, seq, i + 1, k);
+                    assert!(e.handle(t + seq * P, peer(), &d).expect("streams").is_fresh());
+                    last.push(d);
+                }
+            }
+            assert_eq!((e.peer_session(), e.challenge()), (Some(117), 18));
+            // The ring holds 101..=116: their datagrams are counted as old_session. Those of 100,
+            // fallen out of it, echo a challenge long gone: unproven_session, never a restart.
+            assert_eq!(e.handle(200 * P, peer(), &last[3]), Err(Reject::OldSession), "session 101");
+            for d in &last[..3] {
+                assert_eq!(e.handle(200 * P, peer(), d), Err(Reject::UnprovenSession), "session 100");
+            }
+            // Nor with the challenge of any earlier adoption.
+            for c in 0..18 {
+                assert_eq!(e.handle(200 * P, peer(), &slave_proving(100, 9, c, k)), Err(Reject::UnprovenSession));
+            }
+            assert_eq!(e.peer_session(), Some(117), "the live session is kept");
+            assert!(e.handle(200 * P, peer(), &slave_proving(117, 4, 18, k)).expect("live").is_fresh());
+            assert_eq!(e.packet_summary().peer_sessions_seen, 18);
         }
-        // Sessions 100..=116 replaced, 117 current: the ring holds 101..=116, so 101 is refused
-        // and 100, fallen out of it, reads as a restart (it echoes this run: PROTOCOL.md's stated
-        // limitation, 17 peer restarts within one run of this node).
-        assert_eq!(e.handle(0, peer(), &slave(101, 1, None)), Err(Reject::OldSession));
-        let back = e.handle(0, peer(), &slave(100, 1, None)).expect("taken for a restart");
-        assert_eq!(back.new_session(), Some(100));
-        assert_eq!(e.packet_summary().peer_sessions_seen, 3 + OLD_SESSIONS as u64);
     }
 
     // -----------------------------------------------------------------------------------------
@@ -1315,25 +1607,27 @@ mod tests {
                 e.handle(0, peer(), &slave(A, 0, Some(&k))).expect("A adopted");
             }
             let t = e.transmit(&sample, 1000 + seq, &mut buf).expect("encodes");
-            assert_eq!(t, Transmit { destination: peer(), len: 108 });
+            assert_eq!(t, Transmit { destination: peer(), len: 116 });
             let msg = decode_authenticated(&buf[..t.len], &k).expect("verifies");
             assert_eq!(
                 (msg.kind, msg.session_id, msg.sequence, msg.timestamp_ns, msg.echo_session),
                 (Kind::MasterState, ME, seq, 1000 + seq, if seq == 2 { A } else { 0 })
             );
+            // This node's challenge: 1 once it adopted A; A's (0, as A's datagram carried it).
+            assert_eq!((msg.challenge, msg.echo_challenge), (if seq == 2 { 1 } else { 0 }, 0));
             assert_eq!((msg.q(), msg.qd()), (&[0.1, 0.2, 0.3][..], &[-1.0, 0.0, 1.0][..]));
-            e.record_send(seq != 1);
+            e.o.record_send(seq != 1);
         }
-        assert_eq!(e.next_sequence(), 3);
+        assert_eq!(e.o.next_sequence(), 3);
         // A buffer too small: a send error; the sequence number is used up, as a lost datagram.
-        assert_eq!(e.transmit(&sample, 0, &mut [0u8; 107]), None);
-        assert_eq!(e.next_sequence(), 4);
+        assert_eq!(e.transmit(&sample, 0, &mut [0u8; 115]), None);
+        assert_eq!(e.o.next_sequence(), 4);
         let p = e.packet_summary();
         assert_eq!((p.sent, p.send_errors), (2, 2));
-        // Unkeyed: 92 bytes, no tag.
+        // Unkeyed: 100 bytes, no tag.
         let mut plain = endpoint(None, None);
         let t = plain.transmit(&sample, 0, &mut buf).expect("encodes");
-        assert_eq!(t.len, 92);
+        assert_eq!(t.len, 100);
         assert!(decode_with(&buf[..t.len], &Expect { auth: Auth::Plain, kind: None, joints: None }).is_ok());
     }
 

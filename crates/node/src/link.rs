@@ -1,45 +1,264 @@
-//! The node's UDP socket as the tick sees it: the I/O shell around a [`crate::tick::NodeCore`].
-//! It owns the non-blocking socket and the fixed receive buffer, hands every datagram read (at
-//! most [`MAX_DATAGRAMS_PER_POLL`] per tick) to the core and sends what the core's tick encoded.
-//! All protocol decisions are the core's. Nothing here blocks or allocates.
+//! The node's UDP socket: the I/O shell around the link's two halves. A receiver thread
+//! ([`Receiver`]) owns the receiving half ([`Endpoint`]): it reads every datagram as it arrives,
+//! runs all of the checks (the tag included) and publishes what the tick needs, a [`Heard`]
+//! snapshot, into a one-value slot ([`HeardSlot`]). The tick takes the slot without waiting and
+//! sends through its own handle on the socket ([`Link::send`]).
+//!
+//! So a flood costs the tick nothing but the CPU the receiver thread takes: however many
+//! datagrams arrive, the tick reads one value; the peer's datagrams are judged in the order the
+//! kernel queued them, none is left unread for lack of a per-tick budget, and a stranger's are
+//! counted and dropped without the tick seeing them. What a flood can still do is fill the
+//! kernel's receive buffer faster than the receiver drains it: the kernel then drops datagrams,
+//! the peer's among them, before anyone reads them ([`kernel_drops`] counts them).
+//!
+//! All protocol decisions are the endpoint's. Nothing here allocates after start-up.
 
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, TryLockError};
+use std::time::Duration;
 
+use teleop_rt::Clock;
 use teleop_wire::MAX_DATAGRAM;
 
-/// Most datagrams handled per tick: a flood cannot stall the tick.
-pub const MAX_DATAGRAMS_PER_POLL: usize = 64;
+use crate::endpoint::{Endpoint, Heard};
 
-/// The socket and its receive buffer.
+/// How long the receiver thread waits for a datagram before it looks at its stop flag.
+pub const RECEIVE_TIMEOUT: Duration = Duration::from_millis(20);
+
+/// How many times the tick tries the slot before it goes on with what it took last (the receiver
+/// holds the slot for the copy of one snapshot, well under a microsecond).
+pub const TAKE_TRIES: usize = 64;
+
+/// The receive buffer asked of the kernel (bytes): 2 s of the peer's datagrams at 1 kHz many
+/// times over, so a burst of a flood does not drop them. The kernel may grant less (its
+/// `net.core.rmem_max`); the node says so at start.
+pub const RECEIVE_BUFFER: usize = 4 << 20;
+
+/// The newest [`Heard`] between the receiver thread and the tick: the outcomes of the datagrams
+/// judged since the tick last took it, folded together ([`Heard::absorb`]).
 #[derive(Debug)]
-pub struct Link {
+pub struct HeardSlot<const N: usize>(Mutex<Heard<N>>);
+
+impl<const N: usize> HeardSlot<N> {
+    /// A slot holding `initial` (the endpoint's snapshot before any datagram).
+    pub fn new(initial: Heard<N>) -> Self {
+        HeardSlot(Mutex::new(initial))
+    }
+
+    /// The receiver's side: fold `heard` in (waits only for a tick's copy).
+    pub fn publish(&self, heard: Heard<N>) {
+        let mut slot = self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        slot.absorb(heard);
+    }
+
+    /// The tick's side, never waiting: the snapshot with the outcomes since the last take, or
+    /// `None` if the receiver held the slot at each of [`TAKE_TRIES`] tries (then the outcomes
+    /// stay for the next take).
+    pub fn try_take(&self) -> Option<Heard<N>> {
+        for _ in 0..TAKE_TRIES {
+            match self.0.try_lock() {
+                Ok(mut slot) => return Some(slot.take()),
+                Err(TryLockError::Poisoned(p)) => return Some(p.into_inner().take()),
+                Err(TryLockError::WouldBlock) => std::hint::spin_loop(),
+            }
+        }
+        None
+    }
+}
+
+/// The receiver thread's state: its handle on the socket, the receiving half and the slot.
+#[derive(Debug)]
+pub struct Receiver<const N: usize> {
     socket: UdpSocket,
+    endpoint: Endpoint<N>,
+    slot: Arc<HeardSlot<N>>,
     rx: [u8; MAX_DATAGRAM],
 }
 
-impl Link {
-    /// Wrap a bound socket (set non-blocking here).
-    pub fn new(socket: UdpSocket) -> std::io::Result<Self> {
-        socket.set_nonblocking(true)?;
-        Ok(Link { socket, rx: [0; MAX_DATAGRAM] })
+impl<const N: usize> Receiver<N> {
+    /// The receiving half on `socket` (a handle of the node's socket), publishing into `slot`.
+    pub fn new(socket: UdpSocket, endpoint: Endpoint<N>, slot: Arc<HeardSlot<N>>) -> Self {
+        Receiver { socket, endpoint, slot, rx: [0; MAX_DATAGRAM] }
     }
 
-    /// Read what is waiting (at most [`MAX_DATAGRAMS_PER_POLL`]), handing each datagram and its
-    /// sender to `handle`.
-    pub fn drain(&mut self, mut handle: impl FnMut(SocketAddr, &[u8])) {
-        for _ in 0..MAX_DATAGRAMS_PER_POLL {
-            match self.socket.recv_from(&mut self.rx) {
-                Ok((len, from)) => handle(from, &self.rx[..len]),
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                // ICMP errors from earlier sends (ECONNREFUSED) and the like: nothing to read.
-                Err(_) => continue,
+    /// Read one datagram (waiting as the socket is set to), judge it at `now_ns()` and publish
+    /// the snapshot. False when there was none to read (timeout, would block, or an ICMP error
+    /// of an earlier send, which carries no datagram).
+    pub fn receive_one(&mut self, now_ns: impl FnOnce() -> u64) -> bool {
+        match self.socket.recv_from(&mut self.rx) {
+            Ok((len, from)) => {
+                let _ = self.endpoint.handle(now_ns(), from, &self.rx[..len]);
+                self.slot.publish(self.endpoint.take_heard());
+                true
             }
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => false,
+            // ECONNREFUSED from an earlier send and the like: nothing to read.
+            Err(_) => false,
         }
+    }
+
+    /// The thread's loop: every datagram until `stop`, at the instants of `clock`. Returns the
+    /// endpoint (its counters go to the summary).
+    pub fn run(mut self, clock: &impl Clock, stop: &AtomicBool) -> Endpoint<N> {
+        if self.socket.set_read_timeout(Some(RECEIVE_TIMEOUT)).is_err() {
+            tracing::warn!("cannot set the receive timeout; the receiver thread stops only with a datagram");
+        }
+        while !stop.load(Ordering::Relaxed) {
+            self.receive_one(|| clock.now_ns());
+        }
+        self.endpoint
+    }
+
+    /// The receiving half (its counters).
+    pub fn endpoint(&self) -> &Endpoint<N> {
+        &self.endpoint
+    }
+}
+
+/// The tick's handle on the socket.
+#[derive(Debug)]
+pub struct Link {
+    socket: UdpSocket,
+}
+
+impl Link {
+    /// Wrap a handle of the node's socket (set non-blocking here: the tick never waits on a
+    /// send).
+    pub fn new(socket: UdpSocket) -> std::io::Result<Self> {
+        socket.set_nonblocking(true)?;
+        Ok(Link { socket })
     }
 
     /// Send `bytes` to `to`; false when the socket refused (peer unreachable, buffer full).
     pub fn send(&self, bytes: &[u8], to: SocketAddr) -> bool {
         self.socket.send_to(bytes, to).is_ok()
+    }
+}
+
+/// Ask the kernel for a receive buffer of `bytes` on `socket` (`SO_RCVBUF`); returns what it
+/// granted (Linux reports twice the usable size, capped by `net.core.rmem_max`).
+pub fn set_receive_buffer(socket: &UdpSocket, bytes: usize) -> std::io::Result<usize> {
+    use std::os::fd::AsRawFd;
+    let fd = socket.as_raw_fd();
+    let want = libc::c_int::try_from(bytes).unwrap_or(libc::c_int::MAX);
+    // SAFETY: `fd` is the open socket `socket` borrows for the call; the option value is a live
+    // `c_int` of the length passed, which the kernel only reads.
+    let r = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&want as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let mut got: libc::c_int = 0;
+    let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+    // SAFETY: as above; the kernel writes at most `len` bytes into the live `got`.
+    let r = unsafe {
+        libc::getsockopt(fd, libc::SOL_SOCKET, libc::SO_RCVBUF, (&mut got as *mut libc::c_int).cast(), &mut len)
+    };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(got.max(0) as usize)
+}
+
+/// Datagrams the kernel dropped at `socket` so far (its receive buffer was full): the `drops`
+/// column of `/proc/net/udp` or `/proc/net/udp6` on the line of the socket's inode. `None` where
+/// the kernel does not say (not Linux, no `/proc`).
+pub fn kernel_drops(socket: &UdpSocket) -> Option<u64> {
+    use std::os::fd::AsRawFd;
+    let link = std::fs::read_link(format!("/proc/self/fd/{}", socket.as_raw_fd())).ok()?;
+    let inode = link.to_str()?.strip_prefix("socket:[")?.strip_suffix(']')?.to_owned();
+    ["/proc/net/udp", "/proc/net/udp6"].iter().find_map(|table| {
+        let text = std::fs::read_to_string(table).ok()?;
+        drops_of(&text, &inode)
+    })
+}
+
+/// The `drops` (last) column of the line of `inode` (the tenth column) in a `/proc/net/udp`
+/// table.
+fn drops_of(table: &str, inode: &str) -> Option<u64> {
+    table.lines().skip(1).find_map(|line| {
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        (cols.get(9) == Some(&inode)).then(|| cols.last()?.parse().ok()).flatten()
+    })
+}
+
+/// Stop the receiver thread when dropped (the tick thread ended, by return or panic).
+#[derive(Debug)]
+pub struct StopOnDrop(pub Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_drops_column_of_the_sockets_line() {
+        let table = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops\n\
+  1: 0100007F:A1B2 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 4242 2 0000000000000000 0\n\
+  2: 0100007F:C3D4 00000000:0000 07 00000000:00034000 00:00000000 00000000     0        0 777 2 0000000000000000 1234\n";
+        assert_eq!(drops_of(table, "777"), Some(1234));
+        assert_eq!(drops_of(table, "4242"), Some(0));
+        assert_eq!(drops_of(table, "77"), None);
+    }
+
+    #[test]
+    fn a_real_socket_has_a_drop_count_that_grows_when_its_buffer_overflows() {
+        let rx = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let tx = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        assert_eq!(kernel_drops(&rx), Some(0));
+        // The smallest buffer the kernel grants, then far more than it holds, never read.
+        set_receive_buffer(&rx, 1).expect("SO_RCVBUF");
+        let to = rx.local_addr().expect("addr");
+        for _ in 0..2000 {
+            let _ = tx.send_to(&[0u8; 200], to);
+        }
+        assert!(kernel_drops(&rx).expect("a count") > 0);
+    }
+
+    #[test]
+    fn the_slot_folds_what_the_tick_has_not_taken() {
+        use crate::endpoint::{PollOutcome, Reject};
+        use teleop_core::{JointSample, Vector};
+        let mut h = Heard::<1> {
+            poll: PollOutcome::default(),
+            remote: JointSample { q: Vector::<1>::zeros(), qd: Vector::<1>::zeros() },
+            remote_energy: None,
+            remote_timestamp_ns: None,
+            remote_sequence: None,
+            echo: Default::default(),
+            challenge: 0,
+            rejected_total: 0,
+            unexpected_tag_total: 0,
+        };
+        let slot = HeardSlot::new(h);
+        h.poll.fresh = true;
+        h.remote_sequence = Some(1);
+        slot.publish(h);
+        h.poll = PollOutcome { fresh: false, last_reject: Some(Reject::BadTag), ..Default::default() };
+        h.poll.rejected.insert(Reject::BadTag);
+        h.remote_sequence = Some(1);
+        h.rejected_total = 1;
+        slot.publish(h);
+        let taken = slot.try_take().expect("free");
+        assert!(taken.poll.fresh, "a fresh sample published before a rejection is not lost");
+        assert_eq!(taken.poll.last_reject, Some(Reject::BadTag));
+        assert_eq!((taken.remote_sequence, taken.rejected_total), (Some(1), 1));
+        let again = slot.try_take().expect("free");
+        assert_eq!(again.poll, PollOutcome::default(), "taken once");
+        assert_eq!(again.remote_sequence, Some(1), "the sample stays the newest");
     }
 }

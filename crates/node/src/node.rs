@@ -1,8 +1,9 @@
 //! The node runtime that `master` and `slave` both run: the thin shell around a
-//! [`NodeCore`] (the scenario's side, its link endpoint, the watchdog: all of a tick's logic, the
-//! same [`teleop_core::Side::step`] as `teleop sim`). The shell owns the socket ([`Link`]), the
-//! fixed-rate loop on a dedicated thread, the sample writer and the log thread, and writes
-//! `summary.json` on exit.
+//! [`NodeCore`] (the scenario's side, the watchdog, the link's sending half: all of a tick's
+//! logic, the same [`teleop_core::Side::step`] as `teleop sim`) and its link's receiving half
+//! (the [`crate::Endpoint`]). The shell owns the socket, a receiver thread that judges every
+//! datagram as it arrives ([`crate::link::Receiver`]), the fixed-rate loop on a dedicated thread,
+//! the sample writer and the log thread, and writes `summary.json` on exit.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -18,7 +19,8 @@ use teleop_rt::{Clock, FixedRate, MonotonicClock, RtStatus, Runtime, TickSlot};
 use teleop_scenario::{RobotKind, Scenario, Sides, WithRobot};
 use teleop_wire::{Key, MAX_DATAGRAM};
 
-use crate::link::Link;
+use crate::endpoint::Endpoint;
+use crate::link::{HeardSlot, Link, Receiver as LinkReceiver, StopOnDrop};
 use crate::summary::{NodeSummary, NODE_SUMMARY_SCHEMA_VERSION};
 use crate::tick::{CoreConfig, NodeCore};
 use crate::watchdog::LinkState;
@@ -62,13 +64,17 @@ pub enum NodeError {
     Layout(#[from] teleop_record::mcap::LayoutError),
     #[error("the tick thread panicked")]
     TickThread,
+    #[error("the receiver thread panicked")]
+    ReceiverThread,
 }
 
-/// A node's core with its socket and its queues: what the loop thread runs each deadline.
+/// A node's core with its socket, the slot its receiver thread fills and its queues: what the
+/// loop thread runs each deadline.
 #[derive(Debug)]
 pub struct NodeTick<const N: usize, R> {
     pub core: NodeCore<N, R>,
     link: Link,
+    heard: Arc<HeardSlot<N>>,
     tx: [u8; MAX_DATAGRAM],
     rows: RowSender,
     events: Sender<Event>,
@@ -76,25 +82,25 @@ pub struct NodeTick<const N: usize, R> {
 }
 
 impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
-    /// The shell around `core`: `socket` bound, rows to `rows`, events to `events`.
+    /// The shell around `core`: `socket` bound (the tick's handle: it only sends), what was
+    /// heard from `heard`, rows to `rows`, events to `events`.
     pub fn new(
         core: NodeCore<N, R>,
         socket: UdpSocket,
+        heard: Arc<HeardSlot<N>>,
         rows: RowSender,
         events: Sender<Event>,
     ) -> std::io::Result<Self> {
-        Ok(NodeTick { core, link: Link::new(socket)?, tx: [0; MAX_DATAGRAM], rows, events, dropped_events: 0 })
+        Ok(NodeTick { core, link: Link::new(socket)?, heard, tx: [0; MAX_DATAGRAM], rows, events, dropped_events: 0 })
     }
 
-    /// One deadline: the datagrams waiting, read at `now_ns`, into the core; the core's tick; its
+    /// One deadline at `now_ns`: what the receiver thread heard since the last one (or, if it
+    /// holds the slot right now, nothing new: it stays for the next tick); the core's tick; its
     /// datagram to the socket, its row to the writer, its events to the log thread (a full queue
     /// drops and counts).
     pub fn tick(&mut self, slot: TickSlot, now_ns: u64) {
-        let core = &mut self.core;
-        self.link.drain(|from, bytes| {
-            let _ = core.handle(now_ns, from, bytes);
-        });
-        let out = self.core.tick(slot, now_ns, &mut self.tx);
+        let heard = self.heard.try_take().unwrap_or_else(|| self.core.heard().without_news());
+        let out = self.core.tick(slot, now_ns, heard, &mut self.tx);
         if let Some(t) = out.transmit {
             let delivered = self.link.send(&self.tx[..t.len], t.destination);
             self.core.record_send(delivered);
@@ -109,9 +115,10 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
         }
     }
 
-    /// The summary's tracking and timing part (allocates: call it after the run).
-    pub fn summary(&self) -> crate::summary::TickSummary {
-        self.core.summary(self.rows.dropped(), self.dropped_events)
+    /// The summary's tracking and timing part, with the receiving half's counters (allocates:
+    /// call it after the run).
+    pub fn summary(&self, endpoint: &Endpoint<N>) -> crate::summary::TickSummary {
+        self.core.summary(Some(endpoint), self.rows.dropped(), self.dropped_events)
     }
 }
 
@@ -165,7 +172,7 @@ fn run_with<const N: usize, R: RobotKind<N>>(
         accept_from: opts.accept_from,
         key: opts.key.clone(),
     };
-    let core = NodeCore::<N, R>::new(s, sides, controller, config);
+    let (core, endpoint) = NodeCore::<N, R>::new(s, sides, controller, config);
     let header = core.columns().header();
     let layout = core.columns().layout("t", crate::recording::live_every(s.rate_hz))?;
     let recording = crate::recording::open(&opts, layout, session_id)?;
@@ -194,7 +201,29 @@ fn run_with<const N: usize, R: RobotKind<N>>(
         );
     }
 
-    let node = NodeTick::new(core, socket, rows, events_tx)?;
+    let granted = crate::link::set_receive_buffer(&socket, crate::link::RECEIVE_BUFFER).unwrap_or(0);
+    if granted < crate::link::RECEIVE_BUFFER {
+        tracing::info!(
+            role = role.as_str(),
+            granted,
+            asked = crate::link::RECEIVE_BUFFER,
+            "the kernel granted a smaller UDP receive buffer (net.core.rmem_max): a flood fills it sooner"
+        );
+    }
+    let slot = Arc::new(HeardSlot::new(endpoint.snapshot()));
+    let receiver = LinkReceiver::new(socket.try_clone()?, endpoint, slot.clone());
+    let stats_socket = socket.try_clone()?;
+    let node = NodeTick::new(core, socket, slot, rows, events_tx)?;
+    let receiver_stop = Arc::new(AtomicBool::new(false));
+    let (origin_tx, origin_rx) = bounded::<std::time::Instant>(1);
+    let receiver_thread = {
+        let stop = receiver_stop.clone();
+        std::thread::Builder::new().name(format!("{}-rx", role.as_str())).spawn(move || -> Option<Endpoint<N>> {
+            // The tick thread's t = 0, so that both judge time alike; none if it never started.
+            let origin = origin_rx.recv().ok()?;
+            Some(receiver.run(&MonotonicClock::starting_at(origin), &stop))
+        })?
+    };
     let ticks = opts.scenario.ticks();
     let period_ns = opts.scenario.period_us * 1000;
     let spin_ns = opts.runtime.spin_us * 1000;
@@ -203,10 +232,12 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     let (status_tx, status_rx) = bounded::<RtStatus>(1);
     let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
         move || -> Result<(NodeTick<N, R>, RtStatus, bool), settings::RtError> {
+            let _stop_receiver = StopOnDrop(receiver_stop);
             let status = settings::apply(rt_mode, prio, cpu)?;
             let _ = status_tx.try_send(status.clone());
             let mut node = node;
             let origin = teleop_rt::timing::wait_until(start_at);
+            let _ = origin_tx.send(origin);
             let clock = MonotonicClock::starting_at(origin);
             let mut rate = FixedRate::new(period_ns, spin_ns);
             while !stop.load(Ordering::Relaxed) && !node.core.failed() {
@@ -226,12 +257,16 @@ fn run_with<const N: usize, R: RobotKind<N>>(
             tracing::warn!(role = role.as_str(), "real-time setting not applied: {w}");
         }
     }
-    let (node, status, stopped_by_signal) = match tick_thread.join() {
+    let joined = tick_thread.join();
+    let endpoint = receiver_thread.join();
+    let (node, status, stopped_by_signal) = match joined {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => return Err(NodeError::Rt(e)),
         Err(_) => return Err(NodeError::TickThread),
     };
-    let tick = node.summary();
+    let endpoint = endpoint.ok().flatten().ok_or(NodeError::ReceiverThread)?;
+    let mut tick = node.summary(&endpoint);
+    tick.packets.kernel_drops = crate::link::kernel_drops(&stats_socket);
     let NodeTick { rows, events, .. } = node;
     drop(rows);
     drop(events);

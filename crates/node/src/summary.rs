@@ -101,14 +101,33 @@ pub struct TickSummary {
     pub wave_channel: Option<WaveChannel>,
 }
 
-/// A wave node's channel accounts per joint (J): what it sent, what it used of what it received
-/// (after the rate gain and the energy guard), and the guard's reservoir, credited from the
-/// accepted datagrams (`E_recv + reservoir` is what the peer's datagrams that arrived carried).
+/// A wave node's channel accounts per joint (J) at the end of the run. Two directions meet here:
+/// `e_sent_j` is this node's outgoing direction, the other three its incoming one.
+///
+/// - `e_sent_j`: `E_sent = sum 1/2 u^2 dt` of the waves this node sent (what its datagrams
+///   claimed, the last one through its last tick);
+/// - `peer_e_sent_j`: the credit, what the peer's datagrams claimed it had sent (the claim of the
+///   newest one taken, plus the last claims of the peer's earlier sessions);
+/// - `e_recv_j`: `E_recv = sum 1/2 y^2 dt` of the incoming waves this node used (after the rate
+///   gain and the energy guard);
+/// - `reservoir_j`: the guard's reservoir, `peer_e_sent_j - e_recv_j`.
+///
+/// The guard promises `e_recv_j <= peer_e_sent_j` (reservoir `>= 0`); this node's `e_recv_j` and
+/// its own `e_sent_j` are of opposite directions and need not compare (a master that pushes
+/// sends more than it receives). Compare a node's `e_recv_j` with the *peer's* `e_sent_j`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WaveChannel {
     pub e_sent_j: Vec<f64>,
+    /// Empty in files written before it existed.
+    #[serde(default)]
+    pub peer_e_sent_j: Vec<f64>,
     pub e_recv_j: Vec<f64>,
     pub reservoir_j: Vec<f64>,
+    /// The largest wave per joint a genuine sender sends (sqrt(W)): this node's outgoing waves
+    /// saturate there, and an incoming one beyond it is `implausible` (`null` in files written
+    /// before it existed, or unbounded).
+    #[serde(default)]
+    pub wave_bound: Option<f64>,
 }
 
 /// The node's own joint state outside the plausibility bounds (`own_state_implausible`).
@@ -192,6 +211,11 @@ pub struct PacketSummary {
     pub peer_sessions_seen: u64,
     /// A key was configured.
     pub authenticated: bool,
+    /// Datagrams the kernel dropped at this node's socket because its receive buffer was full
+    /// (`/proc/net/udp`'s `drops` at the end of the run; `null` where the kernel does not say,
+    /// and in files written before it existed). These never reached the node's checks.
+    #[serde(default)]
+    pub kernel_drops: Option<u64>,
 }
 
 /// The watchdog's record (`link`).
@@ -317,6 +341,7 @@ mod tests {
                 tick_lateness_us: LatencySummary { p50: 1.5, p99: 51.0, p999: 112.25, max: 2070.0, count: 10_000 },
                 overruns: 1,
                 packets: PacketSummary {
+                    kernel_drops: Some(0),
                     sent: 10_000,
                     send_errors: 0,
                     received: 9_911,
@@ -493,6 +518,7 @@ mod tests {
                 "authenticated",
                 "duplicate",
                 "handshake",
+                "kernel_drops",
                 "lost",
                 "peer_sessions_seen",
                 "received",

@@ -1,16 +1,20 @@
 //! A node's whole per-tick behaviour as one sans-I/O state machine, after quinn-proto's
-//! `Connection`: datagrams in ([`NodeCore::handle`], each with the time it was read), then once
-//! per deadline [`NodeCore::tick`], which gives the datagram to send, the row to record and the
+//! `Connection`. Its link's receiving half, the [`Endpoint`] that [`NodeCore::new`] returns
+//! beside it, judges every datagram ([`Endpoint::handle`], each with the time it was read); once
+//! per deadline [`NodeCore::tick`] takes what the endpoint has heard since the last tick (a
+//! [`Heard`] snapshot, nothing else) and gives the datagram to send, the row to record and the
 //! events to log ([`TickOut`]). No socket, no clock, no queue: [`crate::node`] is the thin shell
-//! that moves bytes, rows and events between this and the world, and the tests drive it with
-//! made-up datagrams and times.
+//! that runs the endpoint on a receiver thread and the tick on the real-time one, and the tests
+//! drive both with made-up datagrams and times ([`NodeCore::handle`] and
+//! [`NodeCore::tick_inline`] join them on one thread).
 //!
 //! One tick, in this order:
 //!
 //! 1. coast the plant over deadlines skipped since the last tick, holding the last torque (as an
 //!    amplifier would; no burst of catch-up control ticks);
-//! 2. the datagrams handled since the last tick: the endpoint has the newest remote sample, and
-//!    each fresh one has credited the wave channel (a no-op for a state exchange);
+//! 2. what was heard since the last tick: the newest remote sample; with a wave exchange its
+//!    sender's claim of the energy sent through it credits the channel (after a new peer session,
+//!    the claims start again);
 //! 3. the node's own state against the plausibility bounds: outside them, safe for the rest of
 //!    the run (the latch);
 //! 4. the watchdog on whether a fresh sample arrived: control, hold (the last sample), safe
@@ -31,7 +35,7 @@ use teleop_scenario::{Configured, RobotKind, Runner, Scenario, Sides};
 use teleop_wire::{Key, Kind};
 
 use crate::columns::{columns, NodeRow};
-use crate::endpoint::{Endpoint, LinkConfig, PollOutcome, Received, Reject, Transmit};
+use crate::endpoint::{Endpoint, Heard, LinkConfig, Outbox, Received, Reject, Transmit};
 use crate::plausible::{Bounds, StateField};
 use crate::summary::{OwnStateImplausible, TickSummary, TrackingError, WaveChannel};
 use crate::watchdog::{Action, Thresholds, Transition, Watchdog};
@@ -138,13 +142,18 @@ pub struct CoreConfig {
     pub key: Option<Key>,
 }
 
-/// One node, pure: its side, its link endpoint, the watchdog, the plausibility latch, the
-/// metrics and the row's columns.
+/// One node's tick, pure: its side, its link's sending half, the watchdog, the plausibility
+/// latch, the metrics and the row's columns. (The receiving half is the [`Endpoint`] beside it.)
 #[derive(Debug)]
 pub struct NodeCore<const N: usize, R> {
     role: SideName,
     side: Side<N, R>,
-    endpoint: Endpoint<N>,
+    outbox: Outbox,
+    /// For [`NodeCore::handle`] and [`NodeCore::tick_inline`] (the tests): the receiving half
+    /// on the same thread.
+    inline: Option<Endpoint<N>>,
+    /// The last [`Heard`] taken (the remote sample stays the newest until a fresh one).
+    heard: Heard<N>,
     watchdog: Watchdog,
     bounds: Bounds<N>,
     columns: Columns<NodeRow<N>>,
@@ -153,11 +162,6 @@ pub struct NodeCore<const N: usize, R> {
     safe_damping: f64,
     tau_max: f64,
     last_tau: Vector<N>,
-    /// Fresh datagrams credited to the wave channel so far: a number that only grows, across
-    /// peer restarts too (whose sequences start again at 0), so each is credited once.
-    credited: u64,
-    /// What the datagrams handled since the last tick amount to.
-    poll: PollOutcome,
     /// One entry per executed tick (its count is the tick count).
     lateness: Histogram,
     overruns: u64,
@@ -170,8 +174,14 @@ pub struct NodeCore<const N: usize, R> {
 
 impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
     /// The node of `config.role` in `scenario` (whose typed sides are `sides`) running
-    /// `controller`.
-    pub fn new(scenario: &Scenario, sides: &Sides<N, R>, controller: &Configured, config: CoreConfig) -> Self {
+    /// `controller`, and its link's receiving half. The endpoint goes to a receiver thread (or
+    /// stays on the tick's with [`NodeCore::inline`]).
+    pub fn new(
+        scenario: &Scenario,
+        sides: &Sides<N, R>,
+        controller: &Configured,
+        config: CoreConfig,
+    ) -> (Self, Endpoint<N>) {
         let s = scenario;
         let role = config.role;
         let side = s.side_for(sides, role, controller, Runner::Node);
@@ -185,10 +195,15 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             accept_from: config.accept_from,
             key: config.key,
             period_ns: s.period_us * 1000,
+            wave_bound: side.wave_bound().unwrap_or(f64::INFINITY),
         };
-        NodeCore {
+        let mut endpoint = Endpoint::new(link, initial_remote, bounds);
+        let heard = endpoint.take_heard();
+        let core = NodeCore {
             role,
-            endpoint: Endpoint::new(link, initial_remote, bounds),
+            outbox: Outbox::new(endpoint.config()),
+            inline: None,
+            heard,
             columns: columns::<N>(role, exchange, controller, s.tau_max_nm),
             side,
             watchdog: Watchdog::new(Thresholds::from_ms(
@@ -204,8 +219,6 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             safe_damping: s.link.safe_damping_nms_per_rad,
             tau_max: s.tau_max_nm,
             last_tau: Vector::<N>::zeros(),
-            credited: 0,
-            poll: PollOutcome::default(),
             lateness: Histogram::new(),
             overruns: 0,
             errors: Accumulator::new(N),
@@ -213,24 +226,45 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             first_sample_logged: false,
             failed: false,
             own_implausible: None,
-        }
+        };
+        (core, endpoint)
     }
 
-    /// One datagram, read at `now_ns` from `from`: judged by the endpoint; a fresh one becomes
-    /// the remote sample and credits the wave channel once (lost ones only lower the credit).
+    /// This core with its endpoint on the same thread ([`NodeCore::handle`],
+    /// [`NodeCore::tick_inline`]): for tests, which drive one node with datagrams and ticks in
+    /// turn.
+    pub fn inline(mut self, endpoint: Endpoint<N>) -> Self {
+        self.inline = Some(endpoint);
+        self
+    }
+
+    /// With the endpoint [`NodeCore::inline`]: one datagram, read at `now_ns` from `from`.
+    ///
+    /// # Panics
+    /// Without an inline endpoint (a programming error of the caller).
     pub fn handle(&mut self, now_ns: u64, from: SocketAddr, bytes: &[u8]) -> Result<Received, Reject> {
-        let result = self.endpoint.handle(now_ns, from, bytes);
-        if matches!(&result, Ok(r) if r.is_fresh()) {
-            self.credited += 1;
-            self.side.credit(self.credited, self.endpoint.remote(), self.dt);
-        }
-        self.poll.absorb(result);
-        result
+        self.inline.as_mut().expect("NodeCore::handle needs NodeCore::inline").handle(now_ns, from, bytes)
     }
 
-    /// The tick at `slot`, read at `now_ns` (the datagram's timestamp); the datagram to send is
-    /// encoded into `tx` (at least [`teleop_wire::MAX_DATAGRAM`] bytes).
-    pub fn tick(&mut self, slot: TickSlot, now_ns: u64, tx: &mut [u8]) -> TickOut {
+    /// With the endpoint [`NodeCore::inline`]: [`NodeCore::tick`] on what it heard since the
+    /// last tick.
+    ///
+    /// # Panics
+    /// Without an inline endpoint (a programming error of the caller).
+    pub fn tick_inline(&mut self, slot: TickSlot, now_ns: u64, tx: &mut [u8]) -> TickOut {
+        let heard = self.inline.as_mut().expect("NodeCore::tick_inline needs NodeCore::inline").take_heard();
+        self.tick(slot, now_ns, heard, tx)
+    }
+
+    /// The inline endpoint, if any.
+    pub fn endpoint(&self) -> Option<&Endpoint<N>> {
+        self.inline.as_ref()
+    }
+
+    /// The tick at `slot`, read at `now_ns` (the datagram's timestamp), on what the endpoint has
+    /// `heard` since the last tick; the datagram to send is encoded into `tx` (at least
+    /// [`teleop_wire::MAX_DATAGRAM`] bytes).
+    pub fn tick(&mut self, slot: TickSlot, now_ns: u64, heard: Heard<N>, tx: &mut [u8]) -> TickOut {
         let mut out = TickOut::default();
         if self.failed {
             return out;
@@ -251,15 +285,20 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 }
             }
         }
-        let poll = std::mem::take(&mut self.poll);
+        let poll = heard.poll;
+        self.heard = heard;
         if let Some(id) = poll.new_session {
             out.events.push(Event::PeerSession { id });
+            self.side.new_sender_session();
+        }
+        if let (true, Some(seq), Some(e)) = (poll.fresh, heard.remote_sequence, heard.remote_energy) {
+            self.side.credit_through(seq, &e);
         }
         if let Some(reason) = poll.last_reject {
-            out.events.push(Event::Rejected { reason, total: self.endpoint.rejections().total() });
+            out.events.push(Event::Rejected { reason, total: heard.rejected_total });
         }
         if poll.rejected.contains(Reject::UnexpectedTag) {
-            out.events.push(Event::UnexpectedTag { total: self.endpoint.rejections().unexpected_tag });
+            out.events.push(Event::UnexpectedTag { total: heard.unexpected_tag_total });
         }
         if poll.fresh && !self.first_sample_logged {
             self.first_sample_logged = true;
@@ -295,8 +334,8 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         };
         // The send time of the sample in use, for a wave exchange's estimated rate gain (sender
         // clock, s).
-        let send_time = self.endpoint.remote_timestamp_ns().map(|ns| ns as f64 * 1e-9);
-        let remote = Remote::new(*self.endpoint.remote(), send_time);
+        let send_time = heard.remote_timestamp_ns.map(|ns| ns as f64 * 1e-9);
+        let remote = Remote::new(heard.remote, send_time);
         let step = match self.side.step(t, &remote, drive) {
             Ok(s) => s,
             Err(_) => {
@@ -304,7 +343,7 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 return out;
             }
         };
-        out.transmit = self.endpoint.transmit(&step.sent, now_ns, tx);
+        out.transmit = self.outbox.transmit(&step.sent, step.sent_energy.as_ref(), now_ns, &heard, tx);
         let record = step.record;
         self.last_tau = record.command.tau;
         self.lateness.record(slot.lateness_ns);
@@ -333,7 +372,7 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
 
     /// Whether the datagram of the last tick left (peer unreachable, buffer full: a send error).
     pub fn record_send(&mut self, delivered: bool) {
-        self.endpoint.record_send(delivered);
+        self.outbox.record_send(delivered);
     }
 
     /// The plant failed numerically: the node stops.
@@ -349,8 +388,14 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         &self.side
     }
 
-    pub fn endpoint(&self) -> &Endpoint<N> {
-        &self.endpoint
+    /// The link's sending half.
+    pub fn outbox(&self) -> &Outbox {
+        &self.outbox
+    }
+
+    /// The last snapshot of the receiving half the tick took.
+    pub fn heard(&self) -> &Heard<N> {
+        &self.heard
     }
 
     pub fn watchdog(&self) -> &Watchdog {
@@ -372,15 +417,19 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         &self.lateness
     }
 
-    /// The summary's tracking and timing part, with the shell's counts of rows and events its
-    /// queues dropped (allocates: call it after the run).
-    pub fn summary(&self, dropped_rows: u64, dropped_log_events: u64) -> TickSummary {
-        let endpoint = &self.endpoint;
+    /// The summary's tracking and timing part, with the receiving half's counters (`endpoint`,
+    /// or the inline one if `None`) and the shell's counts of rows and events its queues dropped
+    /// (allocates: call it after the run).
+    ///
+    /// # Panics
+    /// With neither an `endpoint` nor an inline one.
+    pub fn summary(&self, endpoint: Option<&Endpoint<N>>, dropped_rows: u64, dropped_log_events: u64) -> TickSummary {
+        let endpoint = endpoint.or(self.inline.as_ref()).expect("NodeCore::summary needs the endpoint");
         TickSummary {
             ticks: self.lateness.count(),
             tick_lateness_us: self.lateness.summary(),
             overruns: self.overruns,
-            packets: endpoint.packet_summary(),
+            packets: endpoint.packet_summary(&self.outbox),
             success_rate_last_100: endpoint.success_rate_last_100(),
             tracking_error: TrackingError::new(self.role, self.errors.rms(), self.errors.max()),
             max_abs_torque_nm: self.torques.max_abs(),
@@ -393,8 +442,10 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             final_link_state: self.watchdog.state(),
             wave_channel: self.side.channel_energy().map(|e| WaveChannel {
                 e_sent_j: e.sent.as_slice().to_vec(),
+                peer_e_sent_j: e.credited.as_slice().to_vec(),
                 e_recv_j: e.received.as_slice().to_vec(),
                 reservoir_j: e.reservoir.as_slice().to_vec(),
+                wave_bound: self.side.wave_bound().filter(|b| b.is_finite()),
             }),
         }
     }

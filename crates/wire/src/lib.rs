@@ -8,7 +8,7 @@
 //! ```text
 //! off      size  type      field
 //! 0        4     [u8; 4]   magic "TLOP"
-//! 4        2     u16 LE    protocol version (2)
+//! 4        2     u16 LE    protocol version (3)
 //! 6        1     u8        kind: 1 master state, 2 slave state, 3 master wave, 4 slave wave
 //! 7        1     u8        joint count n, 1..=8
 //! 8        8     u64 LE    session id (random per node run, never 0)
@@ -16,11 +16,15 @@
 //! 24       8     u64 LE    sender's monotonic timestamp, ns since its session start
 //! 32       8     u64 LE    echo: the peer session this sender has heard (0: none yet)
 //! 40       4     u32 LE    flags: bit 0 = authenticated (a tag follows); other bits 0
-//! 44       8 n   f64 LE    q   (rad)
-//! 44 + 8n  8 n   f64 LE    qdot (rad/s); for kinds 3 and 4 the wave (sqrt(W) per joint)
-//! 44 + 16n 16    [u8; 16]  only when authenticated: keyed BLAKE3 of bytes 0 .. 44 + 16n,
+//! 44       4     u32 LE    challenge: how many peer sessions the sender has adopted
+//! 48       4     u32 LE    echo challenge: the peer's challenge as this sender last heard it
+//! 52       8 n   f64 LE    q   (rad)
+//! 52 + 8n  8 n   f64 LE    qdot (rad/s); for kinds 3 and 4 the wave (sqrt(W) per joint)
+//! 52 + 16n 8 n   f64 LE    kinds 3 and 4 only: E_sent, the sender's cumulative sent energy
+//!                          through this wave (J per joint)
+//! then     16    [u8; 16]  only when authenticated: keyed BLAKE3 of every byte before it,
 //!                          truncated to 16 bytes
-//! total    44 + 16 n bytes (92 for n = 3), 108 when authenticated
+//! total    52 + 16 n (states; 100 for n = 3) or 52 + 24 n (waves; 124), + 16 with a tag
 //! ```
 //!
 //! [`decode_with`] runs the datagram's checks in the one order PROTOCOL.md states (with a key,
@@ -33,20 +37,24 @@ use bincode::{Decode, Encode};
 /// `"TLOP"`.
 pub const MAGIC: [u8; 4] = *b"TLOP";
 /// The protocol version this crate speaks.
-pub const VERSION: u16 = 2;
-/// The previous version (no echo field): refused with its own reason, [`DecodeError::OldVersion`].
-pub const OLD_VERSION: u16 = 1;
+pub const VERSION: u16 = 3;
+/// Earlier versions (1: no echo; 2: no challenge, no `E_sent`): refused with their own reason,
+/// [`DecodeError::OldVersion`].
+pub const OLD_VERSIONS: [u16; 2] = [1, 2];
 /// Largest joint count a datagram can carry.
 pub const MAX_JOINTS: usize = 8;
 /// Bytes before the joint values.
-pub const HEADER_LEN: usize = 44;
+pub const HEADER_LEN: usize = 52;
+/// Bytes a forwarder reads ([`peek_header`]): magic to timestamp, at the same offsets in every
+/// version.
+pub const PEEK_LEN: usize = 32;
 /// Length of the authentication tag.
 pub const TAG_LEN: usize = 16;
 /// Flag bit 0: the datagram carries a [`TAG_LEN`]-byte tag after the joint values.
 pub const FLAG_AUTH: u32 = 1;
 /// A buffer that holds any datagram of this protocol, with room to spare (a longer datagram is
 /// refused for its length whatever its remainder).
-pub const MAX_DATAGRAM: usize = HEADER_LEN + 16 * MAX_JOINTS + 32;
+pub const MAX_DATAGRAM: usize = HEADER_LEN + 24 * MAX_JOINTS + 32;
 
 /// Offset of the flags field (read, with a key, to tell an untagged datagram from a forged one).
 const FLAGS_AT: usize = 40;
@@ -81,11 +89,12 @@ impl std::fmt::Debug for Key {
     }
 }
 
-/// Which side sent the datagram, and what its second field holds.
+/// Which side sent the datagram, and what its fields hold.
 ///
 /// The state kinds carry `(q, qdot)`; the wave kinds (wave-variable controllers, docs/CONTROLLERS.md
-/// 2.5) carry `(q, w)`, `w` the outgoing wave in sqrt(W) per joint (`u_m` from the master, `v_s`
-/// from the slave), *not* a velocity. Same layout, length, checks and tag for all four.
+/// 2.5) carry `(q, w, E_sent)`, `w` the outgoing wave in sqrt(W) per joint (`u_m` from the master,
+/// `v_s` from the slave), *not* a velocity, and `E_sent` the sender's cumulative sent energy. The
+/// same header, checks and tag for all four.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kind {
     MasterState = 1,
@@ -120,6 +129,15 @@ impl Kind {
     pub fn is_wave(self) -> bool {
         matches!(self, Kind::MasterWave | Kind::SlaveWave)
     }
+
+    /// How many arrays of `n` values follow the header: 2 for a state, 3 for a wave.
+    pub fn arrays(self) -> usize {
+        if self.is_wave() {
+            3
+        } else {
+            2
+        }
+    }
 }
 
 /// One side's joint state at one tick.
@@ -129,19 +147,26 @@ pub struct StateMessage {
     pub session_id: u64,
     pub sequence: u64,
     pub timestamp_ns: u64,
-    /// The newest peer session the sender has heard (0 before any): the proof, to the peer,
-    /// that this sender has heard the peer's current run (PROTOCOL.md, "Sessions").
+    /// The peer session the sender has heard (0 before any): with `echo_challenge`, the proof,
+    /// to the peer, that this sender has heard the peer's current run since its last adoption
+    /// (PROTOCOL.md, "Sessions").
     pub echo_session: u64,
     pub flags: u32,
+    /// How many peer sessions the sender has adopted: its challenge, which changes with every
+    /// adoption.
+    pub challenge: u32,
+    /// The peer's challenge, as the sender last heard it with `echo_session`.
+    pub echo_challenge: u32,
     joints: u8,
     q: [f64; MAX_JOINTS],
     qd: [f64; MAX_JOINTS],
+    energy: [f64; MAX_JOINTS],
 }
 
 impl StateMessage {
-    /// A message for `q.len()` joints, echoing no session (set [`StateMessage::echo_session`]
-    /// for that). `None` if `q` and `qd` differ in length or the length is not in
-    /// `1..=MAX_JOINTS`.
+    /// A message for `q.len()` joints, echoing no session (see [`StateMessage::echoing`]), a
+    /// wave kind's `E_sent` all zero (see [`StateMessage::with_energy`]). `None` if `q` and `qd`
+    /// differ in length or the length is not in `1..=MAX_JOINTS`.
     pub fn new(kind: Kind, session_id: u64, sequence: u64, timestamp_ns: u64, q: &[f64], qd: &[f64]) -> Option<Self> {
         let n = q.len();
         if n == 0 || n > MAX_JOINTS || qd.len() != n {
@@ -154,19 +179,39 @@ impl StateMessage {
             timestamp_ns,
             echo_session: 0,
             flags: 0,
+            challenge: 0,
+            echo_challenge: 0,
             joints: n as u8,
             q: [0.0; MAX_JOINTS],
             qd: [0.0; MAX_JOINTS],
+            energy: [0.0; MAX_JOINTS],
         };
         m.q[..n].copy_from_slice(q);
         m.qd[..n].copy_from_slice(qd);
         Some(m)
     }
 
-    /// The same message echoing `session`.
-    pub fn echoing(mut self, session: u64) -> Self {
+    /// The same message echoing the peer's `session` and `challenge`.
+    pub fn echoing(mut self, session: u64, challenge: u32) -> Self {
         self.echo_session = session;
+        self.echo_challenge = challenge;
         self
+    }
+
+    /// The same message with the sender's own `challenge`.
+    pub fn with_challenge(mut self, challenge: u32) -> Self {
+        self.challenge = challenge;
+        self
+    }
+
+    /// The same message with `E_sent` per joint (sent only by the wave kinds); `None` if the
+    /// length is not the joint count.
+    pub fn with_energy(mut self, energy: &[f64]) -> Option<Self> {
+        if energy.len() != self.joints() {
+            return None;
+        }
+        self.energy[..energy.len()].copy_from_slice(energy);
+        Some(self)
     }
 
     pub fn joints(&self) -> usize {
@@ -181,15 +226,21 @@ impl StateMessage {
         &self.qd[..self.joints()]
     }
 
+    /// `E_sent` per joint: a wave kind's third array (all zero for a state kind, which carries
+    /// none).
+    pub fn energy(&self) -> &[f64] {
+        &self.energy[..self.joints()]
+    }
+
     /// Encoded length in bytes (without a tag).
     pub fn encoded_len(&self) -> usize {
-        encoded_len(self.joints())
+        encoded_len(self.kind, self.joints())
     }
 }
 
-/// Encoded length for `n` joints (without a tag).
-pub const fn encoded_len(n: usize) -> usize {
-    HEADER_LEN + 16 * n
+/// Encoded length of a datagram of `kind` for `n` joints (without a tag).
+pub const fn encoded_len(kind: Kind, n: usize) -> usize {
+    HEADER_LEN + 8 * n * if matches!(kind, Kind::MasterWave | Kind::SlaveWave) { 3 } else { 2 }
 }
 
 /// Why a datagram was rejected. Each variant is a distinct, countable reason.
@@ -199,8 +250,8 @@ pub enum DecodeError {
     TooShort { len: usize, min: usize },
     #[error("wrong magic {found:02x?} (expected \"TLOP\")")]
     BadMagic { found: [u8; 4] },
-    #[error("protocol version 1 (this build speaks {VERSION}: upgrade the sender)")]
-    OldVersion,
+    #[error("protocol version {found} (this build speaks {VERSION}: upgrade the sender)")]
+    OldVersion { found: u16 },
     #[error("unsupported protocol version {found} (this build speaks {VERSION})")]
     BadVersion { found: u16 },
     #[error("datagram is not authenticated, and a key is configured")]
@@ -219,7 +270,7 @@ pub enum DecodeError {
     UnexpectedJointCount { found: u8, expected: usize },
     #[error("unknown flag bits {found:#x}")]
     BadFlags { found: u32 },
-    #[error("datagram of {len} bytes, expected {expected} for its joint count and flags")]
+    #[error("datagram of {len} bytes, expected {expected} for its kind, joint count and flags")]
     BadLength { len: usize, expected: usize },
     #[error("non-finite {field}[{index}]")]
     NonFinite { field: &'static str, index: usize },
@@ -245,6 +296,20 @@ struct Header {
     timestamp_ns: u64,
     echo_session: u64,
     flags: u32,
+    challenge: u32,
+    echo_challenge: u32,
+}
+
+/// The bytes every version shares: what a forwarder reads.
+#[derive(Debug, Clone, Copy, Encode, Decode)]
+struct Peek {
+    magic: [u8; 4],
+    version: u16,
+    kind: u8,
+    joints: u8,
+    session_id: u64,
+    sequence: u64,
+    timestamp_ns: u64,
 }
 
 fn config() -> impl bincode::config::Config {
@@ -267,9 +332,12 @@ pub fn encode(msg: &StateMessage, buf: &mut [u8]) -> Result<usize, EncodeError> 
         timestamp_ns: msg.timestamp_ns,
         echo_session: msg.echo_session,
         flags: msg.flags,
+        challenge: msg.challenge,
+        echo_challenge: msg.echo_challenge,
     };
     let mut at = put(&header, &mut buf[..needed], 0);
-    for x in msg.q().iter().chain(msg.qd()) {
+    let energy: &[f64] = if msg.kind.is_wave() { msg.energy() } else { &[] };
+    for x in msg.q().iter().chain(msg.qd()).chain(energy) {
         at = put(x, &mut buf[..needed], at);
     }
     debug_assert_eq!(at, needed);
@@ -329,7 +397,7 @@ pub struct Expect<'a> {
 /// exactly one reason:
 ///
 /// 2. length at least [`HEADER_LEN`] (`TooShort`); 3. magic (`BadMagic`); 4. version:
-///    1 is `OldVersion`, any other but [`VERSION`] `BadVersion`;
+///    1 and 2 are `OldVersion`, any other but [`VERSION`] `BadVersion`;
 /// 5. the tag. With [`Auth::Key`]: flag bit 0 set (`Unauthenticated`), at least
 ///    [`HEADER_LEN`] + [`TAG_LEN`] bytes (`TooShort`), and the last [`TAG_LEN`] bytes are the tag
 ///    of everything before them (`BadTag`): from here on, every byte read is authenticated.
@@ -338,8 +406,9 @@ pub struct Expect<'a> {
 /// 7. joint count: in `1..=MAX_JOINTS` (`BadJointCount`), the expected one
 ///    (`UnexpectedJointCount`);
 /// 8. no flag bits but [`FLAG_AUTH`] (`BadFlags`);
-/// 9. the length is exactly that of the joint count and flags (`BadLength`);
-/// 10. every `q`, then every `qdot`, finite (`NonFinite`).
+/// 9. the length is exactly that of the kind, joint count and flags (`BadLength`);
+/// 10. every `q`, then every second-field value, then (waves) every `E_sent`, finite
+///     (`NonFinite`).
 pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, DecodeError> {
     let len = bytes.len();
     if len < HEADER_LEN {
@@ -350,7 +419,7 @@ pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, Decode
     }
     match u16::from_le_bytes([bytes[4], bytes[5]]) {
         VERSION => {}
-        OLD_VERSION => return Err(DecodeError::OldVersion),
+        found if OLD_VERSIONS.contains(&found) => return Err(DecodeError::OldVersion { found }),
         found => return Err(DecodeError::BadVersion { found }),
     }
     let flag_bytes = [bytes[FLAGS_AT], bytes[FLAGS_AT + 1], bytes[FLAGS_AT + 2], bytes[FLAGS_AT + 3]];
@@ -386,13 +455,16 @@ pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, Decode
     if header.flags & !FLAG_AUTH != 0 {
         return Err(DecodeError::BadFlags { found: header.flags });
     }
-    let expected = encoded_len(n) + if tagged { TAG_LEN } else { 0 };
+    let expected = encoded_len(kind, n) + if tagged { TAG_LEN } else { 0 };
     if len != expected {
         return Err(DecodeError::BadLength { len, expected });
     }
     let mut q = [0.0; MAX_JOINTS];
     let mut qd = [0.0; MAX_JOINTS];
-    for (field, out, base) in [("q", &mut q, HEADER_LEN), ("qd", &mut qd, HEADER_LEN + 8 * n)] {
+    let mut energy = [0.0; MAX_JOINTS];
+    let arrays: [(&'static str, &mut [f64; MAX_JOINTS]); 3] = [("q", &mut q), ("qd", &mut qd), ("e_sent", &mut energy)];
+    for (a, (field, out)) in arrays.into_iter().take(kind.arrays()).enumerate() {
+        let base = HEADER_LEN + 8 * n * a;
         for (index, slot) in out.iter_mut().take(n).enumerate() {
             let at = base + 8 * index;
             let x: f64 = get(&bytes[at..at + 8]).ok_or(DecodeError::BadLength { len, expected })?;
@@ -409,9 +481,12 @@ pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, Decode
         timestamp_ns: header.timestamp_ns,
         echo_session: header.echo_session,
         flags: header.flags,
+        challenge: header.challenge,
+        echo_challenge: header.echo_challenge,
         joints: header.joints,
         q,
         qd,
+        energy,
     })
 }
 
@@ -431,21 +506,23 @@ pub fn decode(bytes: &[u8]) -> Result<StateMessage, DecodeError> {
 /// delay proxy forwards every datagram, authenticated or not, and leaves judging it to the nodes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HeaderView {
+    pub version: u16,
     pub kind: u8,
     pub session_id: u64,
     pub sequence: u64,
     pub timestamp_ns: u64,
 }
 
-/// Read the header of anything that starts with the magic and is at least [`HEADER_LEN`] long.
-/// The fields it returns are at the same offsets in versions 1 and 2 (bytes 6, 8, 16, 24), and
-/// the version is not checked: judging the datagram is the receiving node's business.
+/// Read the first [`PEEK_LEN`] bytes of anything that starts with the magic and is at least that
+/// long. The fields it returns are at the same offsets in every version (bytes 4, 6, 8, 16, 24),
+/// and the version is not checked: judging the datagram is the receiving node's business.
 pub fn peek_header(bytes: &[u8]) -> Option<HeaderView> {
-    if bytes.len() < HEADER_LEN {
+    if bytes.len() < PEEK_LEN {
         return None;
     }
-    let h: Header = get(&bytes[..HEADER_LEN])?;
+    let h: Peek = get(&bytes[..PEEK_LEN])?;
     (h.magic == MAGIC).then_some(HeaderView {
+        version: h.version,
         kind: h.kind,
         session_id: h.session_id,
         sequence: h.sequence,
@@ -516,11 +593,12 @@ mod tests {
     use super::*;
 
     /// The golden vector of PROTOCOL.md: a slave state, session 0x0102030405060708, sequence 42,
-    /// timestamp 2 ms, echoing session 0x1112131415161718, q = [0.1, -0.5, 1.0],
-    /// qd = [0.0, 2.0, -0.25].
-    const GOLDEN: [u8; 92] = [
+    /// timestamp 2 ms, echoing session 0x1112131415161718 and its challenge 9, its own challenge
+    /// 5, q = [0.1, -0.5, 1.0], qd = [0.0, 2.0, -0.25]. (Written byte by byte with Python's
+    /// `struct.pack("<4sHBBQQQQIII", ...)` as well.)
+    const GOLDEN: [u8; 100] = [
         0x54, 0x4c, 0x4f, 0x50, // magic "TLOP"
-        0x02, 0x00, // version 2
+        0x03, 0x00, // version 3
         0x02, // kind: slave state
         0x03, // 3 joints
         0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01, // session id
@@ -528,6 +606,8 @@ mod tests {
         0x80, 0x84, 0x1e, 0x00, 0x00, 0x00, 0x00, 0x00, // timestamp 2 000 000 ns
         0x18, 0x17, 0x16, 0x15, 0x14, 0x13, 0x12, 0x11, // echo: session heard
         0x00, 0x00, 0x00, 0x00, // flags
+        0x05, 0x00, 0x00, 0x00, // challenge 5
+        0x09, 0x00, 0x00, 0x00, // echo challenge 9
         0x9a, 0x99, 0x99, 0x99, 0x99, 0x99, 0xb9, 0x3f, // q1 = 0.1
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xe0, 0xbf, // q2 = -0.5
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xf0, 0x3f, // q3 = 1.0
@@ -540,14 +620,23 @@ mod tests {
     /// key 00 01 02 .. 1f. (Cross-checked with the Python `blake3` package 1.0.12:
     /// `blake3.blake3(body, key=bytes(range(32))).digest()[:16]`.)
     const GOLDEN_AUTH_TAG: [u8; TAG_LEN] =
-        [0x3e, 0xa3, 0x4c, 0x58, 0x34, 0x6d, 0xd2, 0x8a, 0xd8, 0xf4, 0x14, 0xd6, 0x11, 0xc4, 0xda, 0xce];
+        [0x64, 0x45, 0xec, 0xec, 0xa5, 0x55, 0x09, 0xaf, 0xc6, 0xf0, 0xea, 0xa2, 0xd1, 0xb8, 0x1d, 0x95];
 
     /// The wave golden vector's tag (flag bit 0 set, key 00 01 .. 1f).
     const GOLDEN_WAVE_AUTH_TAG: [u8; TAG_LEN] =
-        [0x9d, 0xb8, 0x00, 0x2b, 0x96, 0x6e, 0x5e, 0x11, 0x2b, 0x82, 0xb6, 0xcb, 0x3b, 0xb4, 0xf2, 0x14];
+        [0xa1, 0x5a, 0xdb, 0x62, 0x07, 0xa7, 0xc8, 0xba, 0xd1, 0x76, 0xe8, 0x72, 0xb9, 0xf1, 0xad, 0x61];
 
-    /// A version 1 datagram (the v1 golden vector of the previous PROTOCOL.md: 36-byte header,
-    /// no echo).
+    /// A version 2 datagram (the golden vector of version 2: no challenges, 44-byte header).
+    const V2_GOLDEN: [u8; 92] = [
+        0x54, 0x4c, 0x4f, 0x50, 0x02, 0x00, 0x02, 0x03, 0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01, 0x2a, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x80, 0x84, 0x1e, 0x00, 0x00, 0x00, 0x00, 0x00, 0x18, 0x17, 0x16, 0x15,
+        0x14, 0x13, 0x12, 0x11, 0x00, 0x00, 0x00, 0x00, 0x9a, 0x99, 0x99, 0x99, 0x99, 0x99, 0xb9, 0x3f, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0xe0, 0xbf, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xf0, 0x3f, 0x00, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x40, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+        0xd0, 0xbf,
+    ];
+
+    /// A version 1 datagram (the v1 golden vector: 36-byte header, no echo).
     const V1_GOLDEN: [u8; 84] = [
         0x54, 0x4c, 0x4f, 0x50, 0x01, 0x00, 0x02, 0x03, 0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01, 0x2a, 0x00,
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x80, 0x84, 0x1e, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
@@ -559,15 +648,17 @@ mod tests {
     fn golden_message() -> StateMessage {
         StateMessage::new(Kind::SlaveState, 0x0102030405060708, 42, 2_000_000, &[0.1, -0.5, 1.0], &[0.0, 2.0, -0.25])
             .expect("3 joints")
-            .echoing(0x1112131415161718)
+            .echoing(0x1112131415161718, 9)
+            .with_challenge(5)
     }
 
-    /// The wave golden vector of PROTOCOL.md: a master wave (kind 3), session 0x0102030405060708,
-    /// sequence 7, timestamp 14 ms, echoing session 0x1112131415161718, q = [0.1, -0.5, 1.0],
-    /// wave u_m = [0.25, -0.125, 0.0].
-    const GOLDEN_WAVE: [u8; 92] = [
+    /// The wave golden vector of PROTOCOL.md: a master wave (kind 3), session
+    /// 0x0102030405060708, sequence 7, timestamp 14 ms, echoing session 0x1112131415161718 and
+    /// challenge 9, challenge 5, q = [0.1, -0.5, 1.0], wave u_m = [0.25, -0.125, 0.0],
+    /// E_sent = [0.5, 0.25, 0.0].
+    const GOLDEN_WAVE: [u8; 124] = [
         0x54, 0x4c, 0x4f, 0x50, // magic "TLOP"
-        0x02, 0x00, // version 2
+        0x03, 0x00, // version 3
         0x03, // kind: master wave
         0x03, // 3 joints
         0x08, 0x07, 0x06, 0x05, 0x04, 0x03, 0x02, 0x01, // session id
@@ -575,18 +666,26 @@ mod tests {
         0x80, 0x9f, 0xd5, 0x00, 0x00, 0x00, 0x00, 0x00, // timestamp 14 000 000 ns
         0x18, 0x17, 0x16, 0x15, 0x14, 0x13, 0x12, 0x11, // echo: session heard
         0x00, 0x00, 0x00, 0x00, // flags
+        0x05, 0x00, 0x00, 0x00, // challenge 5
+        0x09, 0x00, 0x00, 0x00, // echo challenge 9
         0x9a, 0x99, 0x99, 0x99, 0x99, 0x99, 0xb9, 0x3f, // q1 = 0.1
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xe0, 0xbf, // q2 = -0.5
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xf0, 0x3f, // q3 = 1.0
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xd0, 0x3f, // u1 = 0.25
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xc0, 0xbf, // u2 = -0.125
         0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // u3 = 0.0
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xe0, 0x3f, // E_sent1 = 0.5
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xd0, 0x3f, // E_sent2 = 0.25
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, // E_sent3 = 0.0
     ];
 
     fn golden_wave_message() -> StateMessage {
         StateMessage::new(Kind::MasterWave, 0x0102030405060708, 7, 14_000_000, &[0.1, -0.5, 1.0], &[0.25, -0.125, 0.0])
             .expect("3 joints")
-            .echoing(0x1112131415161718)
+            .echoing(0x1112131415161718, 9)
+            .with_challenge(5)
+            .with_energy(&[0.5, 0.25, 0.0])
+            .expect("3 joints")
     }
 
     #[test]
@@ -595,6 +694,7 @@ mod tests {
         let n = encode(&golden_wave_message(), &mut buf).expect("fits");
         assert_eq!(&buf[..n], &GOLDEN_WAVE[..]);
         assert_eq!(decode_with(&GOLDEN_WAVE, &PLAIN), Ok(golden_wave_message()));
+        assert_eq!(decode(&GOLDEN_WAVE).map(|m| m.energy()[1]), Ok(0.25));
         // Kind 4 is the slave wave; the state receivers take neither.
         let mut b = GOLDEN_WAVE;
         b[6] = 4;
@@ -610,11 +710,18 @@ mod tests {
             Err(DecodeError::UnexpectedKind { found: Kind::SlaveState, expected: Kind::MasterWave })
         );
         assert_eq!(decode_with(&GOLDEN_WAVE, &wave_slave), Ok(golden_wave_message()));
+        // A wave is 8 n bytes longer than a state: the state's length is refused for a wave.
+        let mut b = GOLDEN;
+        b[6] = 3;
+        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 100, expected: 124 }));
+        let mut b = GOLDEN_WAVE;
+        b[100 + 8..100 + 16].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert_eq!(decode(&b), Err(DecodeError::NonFinite { field: "e_sent", index: 1 }));
         // Tagged as the state kinds are (the tag cross-checked with the Python `blake3` package
         // 1.0.12, as the state vector's).
-        let mut tagged = [0u8; 108];
-        assert_eq!(encode_authenticated(&golden_wave_message(), &golden_key(), &mut tagged), Ok(108));
-        assert_eq!(&tagged[92..], &GOLDEN_WAVE_AUTH_TAG[..], "tag {:02x?}", &tagged[92..]);
+        let mut tagged = [0u8; 140];
+        assert_eq!(encode_authenticated(&golden_wave_message(), &golden_key(), &mut tagged), Ok(140));
+        assert_eq!(&tagged[124..], &GOLDEN_WAVE_AUTH_TAG[..], "tag {:02x?}", &tagged[124..]);
         assert_eq!(decode_authenticated(&tagged, &golden_key()).map(|m| m.qd()[1]), Ok(-0.125));
         for (kind, peer) in [(Kind::MasterState, Kind::SlaveState), (Kind::MasterWave, Kind::SlaveWave)] {
             assert_eq!((kind.peer(), peer.peer()), (peer, kind));
@@ -629,10 +736,10 @@ mod tests {
         Key::new(std::array::from_fn(|i| i as u8))
     }
 
-    fn tagged_golden() -> [u8; 108] {
-        let mut buf = [0u8; 108];
+    fn tagged_golden() -> [u8; 116] {
+        let mut buf = [0u8; 116];
         let n = encode_authenticated(&golden_message(), &golden_key(), &mut buf).expect("fits");
-        assert_eq!(n, 108);
+        assert_eq!(n, 116);
         buf
     }
 
@@ -653,7 +760,9 @@ mod tests {
     fn decodes_the_golden_vector() {
         assert_eq!(decode(&GOLDEN), Ok(golden_message()));
         assert_eq!(decode_with(&GOLDEN, &PLAIN), Ok(golden_message()));
-        assert_eq!(decode(&GOLDEN).map(|m| m.echo_session), Ok(0x1112131415161718));
+        let m = decode(&GOLDEN).expect("valid");
+        assert_eq!((m.echo_session, m.challenge, m.echo_challenge), (0x1112131415161718, 5, 9));
+        assert_eq!(m.energy(), &[0.0; 3], "a state carries no E_sent");
     }
 
     #[test]
@@ -661,8 +770,8 @@ mod tests {
         let buf = tagged_golden();
         let mut body = GOLDEN;
         body[40] = 1;
-        assert_eq!(&buf[..92], &body[..]);
-        assert_eq!(&buf[92..], &GOLDEN_AUTH_TAG[..], "tag {:02x?}", &buf[92..]);
+        assert_eq!(&buf[..100], &body[..]);
+        assert_eq!(&buf[100..], &GOLDEN_AUTH_TAG[..], "tag {:02x?}", &buf[100..]);
         assert_eq!(golden_key().tag(&body), GOLDEN_AUTH_TAG);
         let m = decode_authenticated(&buf, &golden_key()).expect("valid");
         assert_eq!((m.sequence, m.echo_session, m.q()), (42, 0x1112131415161718, &[0.1, -0.5, 1.0][..]));
@@ -675,8 +784,8 @@ mod tests {
         b[0] = b'X';
         assert_eq!(decode(&b), Err(DecodeError::BadMagic { found: *b"XLOP" }));
         let mut b = GOLDEN;
-        b[4] = 3;
-        assert_eq!(decode(&b), Err(DecodeError::BadVersion { found: 3 }));
+        b[4] = 4;
+        assert_eq!(decode(&b), Err(DecodeError::BadVersion { found: 4 }));
         let mut b = GOLDEN;
         b[4] = 0;
         assert_eq!(decode(&b), Err(DecodeError::BadVersion { found: 0 }));
@@ -694,10 +803,10 @@ mod tests {
         assert_eq!(decode(&b), Err(DecodeError::BadJointCount { found: 9 }));
         let mut b = GOLDEN;
         b[7] = 2;
-        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 92, expected: 76 }));
-        assert_eq!(decode(&GOLDEN[..91]), Err(DecodeError::BadLength { len: 91, expected: 92 }));
-        assert_eq!(decode(&GOLDEN[..43]), Err(DecodeError::TooShort { len: 43, min: 44 }));
-        assert_eq!(decode(&[]), Err(DecodeError::TooShort { len: 0, min: 44 }));
+        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 100, expected: 84 }));
+        assert_eq!(decode(&GOLDEN[..99]), Err(DecodeError::BadLength { len: 99, expected: 100 }));
+        assert_eq!(decode(&GOLDEN[..51]), Err(DecodeError::TooShort { len: 51, min: 52 }));
+        assert_eq!(decode(&[]), Err(DecodeError::TooShort { len: 0, min: 52 }));
         let mut b = GOLDEN;
         b[40] = 2;
         assert_eq!(decode(&b), Err(DecodeError::BadFlags { found: 2 }));
@@ -706,26 +815,29 @@ mod tests {
         assert_eq!(decode(&b), Err(DecodeError::BadFlags { found: 0x8000_0000 }));
         let mut b = GOLDEN;
         b[40] = 1;
-        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 92, expected: 108 }));
+        assert_eq!(decode(&b), Err(DecodeError::BadLength { len: 100, expected: 116 }));
         let mut b = GOLDEN;
-        b[44 + 8 * 4..44 + 8 * 5].copy_from_slice(&f64::NAN.to_le_bytes());
+        b[52 + 8 * 4..52 + 8 * 5].copy_from_slice(&f64::NAN.to_le_bytes());
         assert_eq!(decode(&b), Err(DecodeError::NonFinite { field: "qd", index: 1 }));
         let mut b = GOLDEN;
-        b[44..52].copy_from_slice(&f64::INFINITY.to_le_bytes());
+        b[52..60].copy_from_slice(&f64::INFINITY.to_le_bytes());
         assert_eq!(decode(&b), Err(DecodeError::NonFinite { field: "q", index: 0 }));
         // A datagram longer than any valid one is refused for its length.
         let mut long = [0u8; MAX_DATAGRAM];
-        long[..92].copy_from_slice(&GOLDEN);
-        assert_eq!(decode(&long), Err(DecodeError::BadLength { len: MAX_DATAGRAM, expected: 92 }));
+        long[..100].copy_from_slice(&GOLDEN);
+        assert_eq!(decode(&long), Err(DecodeError::BadLength { len: MAX_DATAGRAM, expected: 100 }));
     }
 
     #[test]
-    fn version_1_is_refused_with_its_own_reason() {
-        assert_eq!(decode(&V1_GOLDEN), Err(DecodeError::OldVersion));
-        assert_eq!(decode_authenticated(&V1_GOLDEN, &golden_key()), Err(DecodeError::OldVersion));
-        assert_eq!(decode_with(&V1_GOLDEN, &PLAIN), Err(DecodeError::OldVersion));
-        // Shorter than a v2 header: refused for its length first.
-        assert_eq!(decode(&V1_GOLDEN[..40]), Err(DecodeError::TooShort { len: 40, min: 44 }));
+    fn versions_1_and_2_are_refused_with_their_own_reason() {
+        for (old, found) in [(&V1_GOLDEN[..], 1), (&V2_GOLDEN[..], 2)] {
+            assert_eq!(decode(old), Err(DecodeError::OldVersion { found }));
+            assert_eq!(decode_authenticated(old, &golden_key()), Err(DecodeError::OldVersion { found }));
+            assert_eq!(decode_with(old, &PLAIN), Err(DecodeError::OldVersion { found }));
+            // Shorter than a version 3 header: refused for its length first.
+            assert_eq!(decode(&old[..40]), Err(DecodeError::TooShort { len: 40, min: 52 }));
+        }
+        assert!(DecodeError::OldVersion { found: 2 }.to_string().contains("protocol version 2"));
     }
 
     #[test]
@@ -758,7 +870,7 @@ mod tests {
         // Before kind, joint count and values: a tagged datagram of any content.
         let mut b = buf;
         b[6] = 9;
-        b[44..52].copy_from_slice(&f64::NAN.to_le_bytes());
+        b[52..60].copy_from_slice(&f64::NAN.to_le_bytes());
         assert_eq!(decode_with(&b, &PLAIN), Err(DecodeError::UnexpectedTag));
         // A reader that only looks takes it, tag unchecked.
         assert_eq!(decode(&buf).map(|m| m.sequence), Ok(42));
@@ -769,7 +881,7 @@ mod tests {
         let key = golden_key();
         // A forged datagram holding a NaN (and a bad kind, joint count and flag): bad tag.
         let mut b = tagged_golden();
-        b[44..52].copy_from_slice(&f64::NAN.to_le_bytes());
+        b[52..60].copy_from_slice(&f64::NAN.to_le_bytes());
         assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::BadTag));
         assert_eq!(decode(&b), Err(DecodeError::NonFinite { field: "q", index: 0 }));
         let mut b = tagged_golden();
@@ -781,19 +893,23 @@ mod tests {
         let mut b = tagged_golden();
         b[40] = 3;
         assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::BadTag));
+        // The challenges are under the tag too.
+        let mut b = tagged_golden();
+        b[48] = 10;
+        assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::BadTag));
         // Truncated or extended: the last 16 bytes are no longer the tag of what precedes them.
         let b = tagged_golden();
-        assert_eq!(decode_authenticated(&b[..100], &key), Err(DecodeError::BadTag));
-        let mut long = [0u8; 110];
-        long[..108].copy_from_slice(&b);
+        assert_eq!(decode_authenticated(&b[..108], &key), Err(DecodeError::BadTag));
+        let mut long = [0u8; 118];
+        long[..116].copy_from_slice(&b);
         assert_eq!(decode_authenticated(&long, &key), Err(DecodeError::BadTag));
-        assert_eq!(decode_authenticated(&b[..50], &key), Err(DecodeError::TooShort { len: 50, min: 60 }));
+        assert_eq!(decode_authenticated(&b[..60], &key), Err(DecodeError::TooShort { len: 60, min: 68 }));
         // Untagged: unauthenticated (the flag is the one field read before the tag).
         assert_eq!(decode_authenticated(&GOLDEN, &key), Err(DecodeError::Unauthenticated));
         // Only magic, version and length come before the tag.
         let mut b = tagged_golden();
-        b[4] = 1;
-        assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::OldVersion));
+        b[4] = 2;
+        assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::OldVersion { found: 2 }));
         let mut b = tagged_golden();
         b[1] = 0;
         assert_eq!(decode_authenticated(&b, &key), Err(DecodeError::BadMagic { found: [0x54, 0, 0x4f, 0x50] }));
@@ -804,7 +920,7 @@ mod tests {
         let buf = tagged_golden();
         let other = Key::new([7; 32]);
         assert_eq!(decode_authenticated(&buf, &other), Err(DecodeError::BadTag));
-        for i in 0..108 {
+        for i in 0..116 {
             let mut b = buf;
             b[i] ^= 0x01;
             let r = decode_authenticated(&b, &golden_key());
@@ -815,14 +931,18 @@ mod tests {
     }
 
     #[test]
-    fn peek_reads_the_header_only_in_either_version() {
+    fn peek_reads_the_shared_bytes_in_every_version() {
         let h = peek_header(&GOLDEN).expect("header");
-        assert_eq!((h.kind, h.session_id, h.sequence, h.timestamp_ns), (2, 0x0102030405060708, 42, 2_000_000));
+        assert_eq!(
+            (h.version, h.kind, h.session_id, h.sequence, h.timestamp_ns),
+            (3, 2, 0x0102030405060708, 42, 2_000_000)
+        );
         assert_eq!(peek_header(&tagged_golden()), Some(h));
-        assert_eq!(peek_header(&GOLDEN[..44]).map(|h| h.sequence), Some(42));
-        assert_eq!(peek_header(&GOLDEN[..43]), None);
-        // Version 1 keeps these fields at the same offsets.
-        assert_eq!(peek_header(&V1_GOLDEN), Some(h));
+        assert_eq!(peek_header(&GOLDEN[..PEEK_LEN]).map(|h| h.sequence), Some(42));
+        assert_eq!(peek_header(&GOLDEN[..PEEK_LEN - 1]), None);
+        // Versions 1 and 2 keep these fields at the same offsets.
+        assert_eq!(peek_header(&V1_GOLDEN), Some(HeaderView { version: 1, ..h }));
+        assert_eq!(peek_header(&V2_GOLDEN), Some(HeaderView { version: 2, ..h }));
         let mut b = GOLDEN;
         b[1] = 0;
         assert_eq!(peek_header(&b), None);
@@ -831,11 +951,11 @@ mod tests {
     #[test]
     fn encode_refuses_a_small_buffer() {
         let mut small = [0u8; 40];
-        assert_eq!(encode(&golden_message(), &mut small), Err(EncodeError { len: 40, needed: 92 }));
-        let mut short = [0u8; 100];
+        assert_eq!(encode(&golden_message(), &mut small), Err(EncodeError { len: 40, needed: 100 }));
+        let mut short = [0u8; 110];
         assert_eq!(
             encode_authenticated(&golden_message(), &golden_key(), &mut short),
-            Err(EncodeError { len: 100, needed: 108 })
+            Err(EncodeError { len: 110, needed: 116 })
         );
     }
 
@@ -846,7 +966,19 @@ mod tests {
         assert!(StateMessage::new(Kind::MasterState, 1, 0, 0, &[0.0; 2], &[0.0; 3]).is_none());
         let m = StateMessage::new(Kind::MasterState, 1, 0, 0, &[0.0; 8], &[0.0; 8]).expect("8 joints");
         assert_eq!((m.echo_session, m.encoded_len()), (0, HEADER_LEN + 128));
-        assert!(m.encoded_len() + TAG_LEN <= MAX_DATAGRAM);
+        assert!(m.with_energy(&[0.0; 7]).is_none());
+        let w = StateMessage::new(Kind::SlaveWave, 1, 0, 0, &[0.0; 8], &[0.0; 8]).expect("8 joints");
+        assert_eq!(w.encoded_len(), HEADER_LEN + 192);
+        assert!(w.encoded_len() + TAG_LEN <= MAX_DATAGRAM);
+    }
+
+    fn a_kind() -> impl proptest::strategy::Strategy<Value = Kind> {
+        proptest::prop_oneof![
+            proptest::strategy::Just(Kind::MasterState),
+            proptest::strategy::Just(Kind::SlaveState),
+            proptest::strategy::Just(Kind::MasterWave),
+            proptest::strategy::Just(Kind::SlaveWave),
+        ]
     }
 
     proptest::proptest! {
@@ -857,9 +989,10 @@ mod tests {
         /// Arbitrary bytes never panic the decoders; whatever `decode` accepts re-encodes to the
         /// same bytes (a tagged one: its body).
         #[test]
-        fn decoder_total_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..220)) {
+        fn decoder_total_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..300)) {
             let _ = decode_with(&bytes, &PLAIN);
             let _ = decode_authenticated(&bytes, &golden_key());
+            let _ = peek_header(&bytes);
             if let Ok(m) = decode(&bytes) {
                 let mut buf = [0u8; MAX_DATAGRAM];
                 let n = encode(&m, &mut buf).expect("fits");
@@ -867,17 +1000,18 @@ mod tests {
             }
         }
 
-        /// The same with a valid v2 header in front (so the deeper checks are reached).
+        /// The same with a valid v3 header in front (so the deeper checks are reached).
         #[test]
-        fn decoder_total_behind_a_valid_header(joints in 0u8..10, flags in 0u32..4, tail in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..200)) {
+        fn decoder_total_behind_a_valid_header(kind in 0u8..6, joints in 0u8..10, flags in 0u32..4, tail in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..260)) {
             let mut bytes = GOLDEN[..HEADER_LEN].to_vec();
+            bytes[6] = kind;
             bytes[7] = joints;
             bytes[40..44].copy_from_slice(&flags.to_le_bytes());
             bytes.extend_from_slice(&tail);
             let _ = decode_with(&bytes, &PLAIN);
             let _ = decode_authenticated(&bytes, &golden_key());
             if let Ok(m) = decode(&bytes) {
-                proptest::prop_assert!(m.q().iter().chain(m.qd()).all(|x| x.is_finite()));
+                proptest::prop_assert!(m.q().iter().chain(m.qd()).chain(m.energy()).all(|x| x.is_finite()));
                 let mut buf = [0u8; MAX_DATAGRAM];
                 let n = encode(&m, &mut buf).expect("fits");
                 proptest::prop_assert_eq!(&buf[..n], &bytes[..n]);
@@ -887,7 +1021,7 @@ mod tests {
         /// Single-byte corruptions and truncations of a valid authenticated datagram never panic,
         /// and any real change is caught by the tag.
         #[test]
-        fn decoder_total_on_mutated_golden(pos in 0usize..108, val in proptest::prelude::any::<u8>(), cut in 0usize..=108) {
+        fn decoder_total_on_mutated_golden(pos in 0usize..116, val in proptest::prelude::any::<u8>(), cut in 0usize..=116) {
             let original = tagged_golden();
             let mut buf = original;
             buf[pos] = val;
@@ -902,11 +1036,15 @@ mod tests {
             }
         }
 
-        /// Valid messages round-trip, plain and tagged.
+        /// Valid messages of every kind round-trip, plain and tagged.
         #[test]
-        fn round_trip(n in 1usize..=MAX_JOINTS, seq in 0u64.., ts in 0u64.., sid in 0u64.., echo in 0u64..,
-                      vals in proptest::collection::vec(-1e6f64..1e6, 16)) {
-            let m = StateMessage::new(Kind::MasterState, sid, seq, ts, &vals[..n], &vals[8..8 + n]).expect("valid").echoing(echo);
+        fn round_trip(kind in a_kind(), n in 1usize..=MAX_JOINTS, seq in 0u64.., ts in 0u64.., sid in 0u64.., echo in 0u64..,
+                      challenges in (0u32.., 0u32..), vals in proptest::collection::vec(-1e6f64..1e6, 24)) {
+            let m = StateMessage::new(kind, sid, seq, ts, &vals[..n], &vals[8..8 + n]).expect("valid")
+                .echoing(echo, challenges.1)
+                .with_challenge(challenges.0);
+            // A state carries no E_sent: what it decodes to has zeros there.
+            let m = if kind.is_wave() { m.with_energy(&vals[16..16 + n]).expect("n values") } else { m };
             let mut buf = [0u8; MAX_DATAGRAM];
             let len = encode(&m, &mut buf).expect("fits");
             proptest::prop_assert_eq!(decode_with(&buf[..len], &PLAIN), Ok(m));

@@ -67,14 +67,30 @@ impl Master {
             key: None,
         };
         let c = s.require_controller(controller).expect("the scenario has it");
-        Master { core: NodeCore::new(s, sides, c, config), tx: [0; MAX_DATAGRAM], k: 0, outs: Vec::new() }
+        let (core, endpoint) = NodeCore::new(s, sides, c, config);
+        Master { core: core.inline(endpoint), tx: [0; MAX_DATAGRAM], k: 0, outs: Vec::new() }
     }
 
-    /// A slave datagram of `kind` with sequence `seq`, sent at tick `seq`, handled now.
+    /// A slave datagram of `kind` with sequence `seq`, sent at tick `seq`, handled now (a wave
+    /// kind claims `E_sent` 0).
     fn receive(&mut self, kind: Kind, seq: u64, q: [f64; 3], second: [f64; 3]) -> Result<Received, Reject> {
+        self.receive_claiming(kind, seq, q, second, [0.0; 3])
+    }
+
+    /// As [`Master::receive`], a wave kind claiming `E_sent` = `energy`.
+    fn receive_claiming(
+        &mut self,
+        kind: Kind,
+        seq: u64,
+        q: [f64; 3],
+        second: [f64; 3],
+        energy: [f64; 3],
+    ) -> Result<Received, Reject> {
         let msg = StateMessage::new(kind, SLAVE_SESSION, seq, seq * PERIOD_NS, &q, &second)
             .expect("a valid message")
-            .echoing(MASTER_SESSION);
+            .echoing(MASTER_SESSION, 0)
+            .with_energy(&energy)
+            .expect("3 joints");
         let mut buf = [0u8; MAX_DATAGRAM];
         let n = encode(&msg, &mut buf).expect("fits");
         self.core.handle(self.k * PERIOD_NS + 500, peer(), &buf[..n])
@@ -90,7 +106,7 @@ impl Master {
     fn tick_skipping(&mut self, skipped: u64) -> TickOut {
         self.k += skipped;
         let slot = TickSlot { index: self.k, deadline_ns: self.k * PERIOD_NS, lateness_ns: 1_000, skipped };
-        let out = self.core.tick(slot, self.k * PERIOD_NS + 1_000, &mut self.tx);
+        let out = self.core.tick_inline(slot, self.k * PERIOD_NS + 1_000, &mut self.tx);
         if let Some(t) = out.transmit {
             assert_eq!(t.destination, peer());
             self.core.record_send(true);
@@ -158,7 +174,7 @@ fn a_silent_peer_is_tracked_through_the_startup_grace_then_the_node_goes_safe() 
         assert_eq!(m.cols(&out, "taum"), safe_torque(&m.cols(&out, "dqm")), "damping only, to the bit");
         assert!(out.transmit.is_some(), "a safe node still sends its state");
     }
-    let summary = m.core.summary(0, 0);
+    let summary = m.core.summary(None, 0, 0);
     assert_eq!((summary.link.states.safe.entries, summary.final_link_state), (1, LinkState::Safe));
     assert_eq!(summary.ticks, m.k);
 }
@@ -220,7 +236,7 @@ fn every_watchdog_transition_at_its_tick_with_the_blend_to_the_bit() {
     assert_eq!(Master::transitions(&out), [(LinkState::Recovering, LinkState::Tracking)]);
     let taubar = m.cols(&out, "taubarm");
     assert_eq!(m.cols(&out, "taum"), taubar.map(|x| smooth(x, 0.2)), "the controller's torque alone");
-    let link = m.core.summary(0, 0).link;
+    let link = m.core.summary(None, 0, 0).link;
     assert_eq!((link.transitions, link.states.recovering.ticks), (4, RECOVER));
 }
 
@@ -276,7 +292,7 @@ fn skipped_deadlines_coast_the_plant_with_the_last_torque() {
     assert_eq!(m.cols(&out, "dqm"), plant.state.qd);
     let overrun = out.events.iter().find(|e| matches!(e, Event::Overrun { .. }));
     assert_eq!(overrun, Some(Event::Overrun { tick: m.k - 1, skipped: 3, lateness_us: 1 }));
-    let summary = m.core.summary(0, 0);
+    let summary = m.core.summary(None, 0, 0);
     assert_eq!((summary.overruns, summary.ticks), (3, 21), "skipped deadlines are not ticks");
 }
 
@@ -305,7 +321,7 @@ fn the_plausibility_latch_holds_the_node_safe_for_good() {
         }
     }
     let tick = latched_at.expect("the bound is crossed");
-    let summary = m.core.summary(0, 0);
+    let summary = m.core.summary(None, 0, 0);
     let own = summary.own_state_implausible.expect("recorded");
     assert_eq!((own.tick, own.t_s), (tick, tick as f64 * DT));
     assert_eq!(summary.link.states.safe.entries, 1);
@@ -329,36 +345,40 @@ fn a_state_node_sends_its_measured_state_and_refuses_waves() {
         assert_eq!(msg.q(), m.cols(&out, "qm").as_slice());
         assert_eq!(msg.qd(), m.cols(&out, "dqm").as_slice());
     }
-    assert_eq!(m.core.endpoint().rejections().kind, 1);
+    assert_eq!(m.core.endpoint().expect("inline").rejections().kind, 1);
     assert!(m.core.side().channel_energy().is_none());
 }
 
-/// A wave exchange: every fresh datagram credits the channel once (`1/2 w^2 dt`), the remote
-/// columns hold the incoming wave, the node sends `(q, outgoing wave)` of kind 3, and a zero wave
-/// while safe; state datagrams are refused.
+/// A wave exchange: the channel's credit is the sender's claim (`E_sent`) of the newest fresh
+/// datagram, the remote columns hold the incoming wave, the node sends `(q, outgoing wave)` of
+/// kind 3 with its own `E_sent`, and a zero wave while safe; state datagrams are refused.
 #[test]
-fn a_wave_node_credits_each_fresh_datagram_and_sends_a_zero_wave_while_safe() {
+fn a_wave_node_credits_the_senders_claim_and_sends_a_zero_wave_while_safe() {
     let s = scenario("");
     let mut m = Master::new(&s, "wave");
     assert_eq!(m.core.columns().header().iter().filter(|h| h.starts_with("waves")).count(), 3);
     let w = [0.03, -0.02, 0.01];
     let mut credit = Vector::<3>::zeros();
     for k in 0..40u64 {
-        assert!(m.receive(Kind::SlaveWave, k, [0.0; 3], w).is_ok());
-        // A duplicate and an older one are not fresh: no credit.
-        let _ = m.receive(Kind::SlaveWave, k, [0.0; 3], w);
         credit += Vector::<3>::from(w).map(|x| 0.5 * x * x * DT);
+        let claim: [f64; 3] = credit.into();
+        assert!(m.receive_claiming(Kind::SlaveWave, k, [0.0; 3], w, claim).is_ok());
+        // A duplicate is not fresh: its claim is not taken, however large.
+        let _ = m.receive_claiming(Kind::SlaveWave, k, [0.0; 3], w, [1e-3; 3]);
         let out = m.tick();
         assert_eq!(m.cols(&out, "waves"), Vector::<3>::from(w));
         let msg = decode(&m.tx[..out.transmit.expect("a datagram").len]).expect("decodes");
         assert_eq!(msg.kind, Kind::MasterWave);
+        let own = m.core.side().channel_energy().expect("a wave channel").sent;
+        assert_eq!(msg.energy(), own.as_slice(), "tick {k}: the datagram claims this side's E_sent");
         if k > 2 {
             assert!(msg.qd().iter().any(|x| *x != 0.0), "tick {k}: a tracking wave node sends its wave");
         }
     }
     assert!(matches!(m.receive(Kind::SlaveState, 40, [0.0; 3], [0.0; 3]), Err(Reject::Kind)));
     let channel = m.core.side().channel().wave().expect("a wave channel");
-    assert_eq!(channel.receiver().credited(), credit, "credited once per fresh datagram");
+    assert_eq!(channel.receiver().credited(), credit, "the newest fresh claim is the credit");
+    assert!(channel.receiver().received().iter().zip(credit.iter()).all(|(r, c)| r <= c), "E_recv <= credit");
     while m.state() != LinkState::Safe {
         m.tick();
     }
@@ -380,7 +400,7 @@ fn rejections_and_sessions_are_reported_as_events() {
     let mut m = Master::new(&s, "paper");
     let msg = StateMessage::new(Kind::SlaveState, SLAVE_SESSION, 0, 0, &[0.0; 3], &[0.0; 3])
         .expect("valid")
-        .echoing(MASTER_SESSION);
+        .echoing(MASTER_SESSION, 0);
     let mut buf = [0u8; MAX_DATAGRAM];
     let n = teleop_wire::encode_authenticated(&msg, &teleop_wire::Key::new([1; 32]), &mut buf).expect("fits");
     assert_eq!(m.core.handle(0, peer(), &buf[..n]), Err(Reject::UnexpectedTag));

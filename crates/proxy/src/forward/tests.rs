@@ -2,7 +2,7 @@
 
 use super::*;
 use teleop_core::delay::Trace;
-use teleop_wire::{encode, encode_authenticated, Kind, StateMessage, HEADER_LEN};
+use teleop_wire::{encode, encode_authenticated, Kind, StateMessage, HEADER_LEN, PEEK_LEN};
 
 const MS: u64 = 1_000_000;
 const US: u64 = 1_000;
@@ -339,7 +339,7 @@ fn unparsed_headers_are_refused_and_counted() {
     let valid = datagram(M2S, 1, 5, 0);
     let mut bad_magic = valid.clone();
     bad_magic[0] = b'X';
-    let junk: [&[u8]; 3] = [b"hello", &valid[..HEADER_LEN - 1], &bad_magic];
+    let junk: [&[u8]; 3] = [b"hello", &valid[..PEEK_LEN - 1], &bad_magic];
     for (i, bytes) in junk.iter().enumerate() {
         let at = (7 + i as u64) * MS;
         assert_eq!(f.handle(at, M2S, node(M2S), bytes), Handled::Refused(Refusal::UnparsedHeader), "{i}");
@@ -718,7 +718,7 @@ fn a_burst_of_poisoned_timestamps_changes_no_release() {
                 2 => now_ts + 1_000_000 * 1_000 * MS,
                 3 => 0,
                 4 => now_ts - 1_500 * MS,
-                _ => now_ts - 20_000 * MS,
+                _ => now_ts.saturating_sub(20_000 * MS),
             };
             poison.push((at, dir, node(dir), datagram(dir, 1, POISON_SEQ + i, ts)));
             poison.push((at + 1, dir, stranger(), datagram(dir, 1, POISON_SEQ + i, now_ts + 5_650 * MS)));

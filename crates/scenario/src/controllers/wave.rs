@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 use teleop_core::controller::AnyController;
 use teleop_core::gains::{check_wave, GainReport, InertiaBound};
-use teleop_core::wave::{DelayGain, WaveController, WaveGains};
+use teleop_core::wave::{wave_bound, DelayGain, WaveController, WaveGains};
 
 use crate::registry::{CheckContext, ControllerDef, RobotKind, Runner, SideContext, Table};
 use crate::ConfigError;
@@ -106,7 +106,10 @@ impl ControllerDef for Wave {
     fn build<const N: usize, R: RobotKind<N>>(g: &WaveGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         let gains = Wave::gains_for(g, ctx.runner);
         let incoming = ctx.incoming_delay().clone();
-        AnyController::Wave(WaveController::new(ctx.side, gains, ctx.tau_max(), ctx.robot().clone(), incoming))
+        let bound = wave_bound(gains.b, ctx.scenario.plausibility.max_speed_rad_s, ctx.tau_max());
+        AnyController::Wave(
+            WaveController::new(ctx.side, gains, ctx.tau_max(), ctx.robot().clone(), incoming).with_wave_bound(bound),
+        )
     }
 
     fn check<const N: usize, R: RobotKind<N>>(g: &WaveGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
