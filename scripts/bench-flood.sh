@@ -11,7 +11,7 @@
 # A bin dir holds `master` and `slave` (e.g. target/release of a worktree of an older commit);
 # the version (2 or 3) is the protocol of the flood's datagrams, the one that build speaks.
 # With two builds the runs alternate A B A B ... for each flood. Environment: PORT_BASE (default
-# 47400), OUT (default runs/bench-flood), FLOOD (the flood binary, default
+# 47400), OUT (default runs/bench-flood), RT (the nodes' --rt, default try), FLOOD (the flood binary, default
 # target/release/flood of this checkout). Needs root for SCHED_FIFO (falls back without).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -30,6 +30,7 @@ base=${PORT_BASE:-47400}
 out=${OUT:-$root/runs/bench-flood}
 flood=${FLOOD:-$root/target/release/flood}
 scenario=$root/configs/comparison.toml
+rt=${RT:-try}
 [ -x "$flood" ] || { echo "$0: no $flood (cargo build --release -p teleop-bench --bin flood)" >&2; exit 2; }
 mkdir -p "$out"
 key="$out/link.key"
@@ -41,11 +42,11 @@ run_one() {
     mkdir -p "$dir"
     local start_ms=$(( $(date +%s%3N) + 1500 ))
     "$bin/slave" "$scenario" --bind "127.0.0.1:$((base + 1))" --peer "127.0.0.1:$base" \
-        --out "$dir/slave" --duration 8 --rt try --cpu 1 \
+        --out "$dir/slave" --duration 8 --rt "$rt" --cpu 1 \
         --start-at-unix-ms "$start_ms" --key-file "$key" >"$dir/slave.log" 2>&1 &
     local slave_pid=$!
     "$bin/master" "$scenario" --bind "127.0.0.1:$base" --peer "127.0.0.1:$((base + 1))" \
-        --out "$dir/master" --duration 8 --rt try --cpu 0 \
+        --out "$dir/master" --duration 8 --rt "$rt" --cpu 0 \
         --start-at-unix-ms "$start_ms" --key-file "$key" >"$dir/master.log" 2>&1 &
     local master_pid=$!
     "$flood" --to "127.0.0.1:$((base + 1))" --rate "$rate" --duration 3 \

@@ -525,6 +525,27 @@ fn report(dir: &Path) -> Result<String, Failure> {
         })
     };
     let _ = writeln!(t, "{:<34} {:>26} {:>26}", "own state out of bounds (safe)", own(&master), own(&slave));
+    let kernel = |s: &Loaded<NodeSummary>| {
+        s.get().map_or("-".into(), |s| s.tick.packets.kernel_drops.map_or("-".into(), |d| d.to_string()))
+    };
+    let _ = writeln!(t, "{:<34} {:>26} {:>26}", "kernel drops (buffer full)", kernel(&master), kernel(&slave));
+    // A wave run's channel accounts (J per joint; PROTOCOL.md, "Wave kinds"): what each side
+    // sent, what the peer's datagrams claimed it sent (the credit), what it used, the reservoir.
+    if [&master, &slave].iter().any(|s| s.get().is_some_and(|s| s.tick.wave_channel.is_some())) {
+        type Wave = fn(&teleop_node::summary::WaveChannel) -> String;
+        let wave_rows: [(&str, Wave); 5] = [
+            ("wave: E_sent (J)", |w| nums(&w.e_sent_j)),
+            ("wave: peer's E_sent claimed (J)", |w| nums(&w.peer_e_sent_j)),
+            ("wave: E_recv used (J)", |w| nums(&w.e_recv_j)),
+            ("wave: reservoir (J)", |w| nums(&w.reservoir_j)),
+            ("wave: bound (sqrt W)", |w| w.wave_bound.map_or("none".into(), num)),
+        ];
+        for (name, f) in wave_rows {
+            let cell =
+                |s: &Loaded<NodeSummary>| s.get().and_then(|s| s.tick.wave_channel.as_ref()).map_or("-".into(), f);
+            let _ = writeln!(t, "{name:<34} {:>26} {:>26}", cell(&master), cell(&slave));
+        }
+    }
     match &sim {
         Loaded::Read(s) => {
             let _ = writeln!(

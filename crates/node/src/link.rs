@@ -137,26 +137,33 @@ impl Link {
     }
 }
 
-/// Ask the kernel for a receive buffer of `bytes` on `socket` (`SO_RCVBUF`); returns what it
-/// granted (Linux reports twice the usable size, capped by `net.core.rmem_max`).
+/// Ask the kernel for a receive buffer of `bytes` on `socket` (`SO_RCVBUFFORCE` where permitted,
+/// else `SO_RCVBUF`, which `net.core.rmem_max` caps); returns what it granted (Linux reports
+/// twice the size asked, for its bookkeeping).
 pub fn set_receive_buffer(socket: &UdpSocket, bytes: usize) -> std::io::Result<usize> {
     use std::os::fd::AsRawFd;
     let fd = socket.as_raw_fd();
     let want = libc::c_int::try_from(bytes).unwrap_or(libc::c_int::MAX);
-    // SAFETY: `fd` is the open socket `socket` borrows for the call; the option value is a live
-    // `c_int` of the length passed, which the kernel only reads.
-    let r = unsafe {
-        libc::setsockopt(
-            fd,
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUF,
-            (&want as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
+    let set = |option: libc::c_int| {
+        // SAFETY: `fd` is the open socket `socket` borrows for the call; the option value is a
+        // live `c_int` of the length passed, which the kernel only reads.
+        let r = unsafe {
+            libc::setsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                option,
+                (&want as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if r == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
     };
-    if r != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
+    // Past `net.core.rmem_max` where permitted (CAP_NET_ADMIN), else up to it.
+    set(libc::SO_RCVBUFFORCE).or_else(|_| set(libc::SO_RCVBUF))?;
     let mut got: libc::c_int = 0;
     let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
     // SAFETY: as above; the kernel writes at most `len` bytes into the live `got`.
@@ -221,7 +228,7 @@ mod tests {
         let tx = UdpSocket::bind("127.0.0.1:0").expect("bind");
         assert_eq!(kernel_drops(&rx), Some(0));
         // The smallest buffer the kernel grants, then far more than it holds, never read.
-        set_receive_buffer(&rx, 1).expect("SO_RCVBUF");
+        assert!(set_receive_buffer(&rx, 1).expect("SO_RCVBUF") < 8192);
         let to = rx.local_addr().expect("addr");
         for _ in 0..2000 {
             let _ = tx.send_to(&[0u8; 200], to);

@@ -219,6 +219,9 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     let receiver_thread = {
         let stop = receiver_stop.clone();
         std::thread::Builder::new().name(format!("{}-rx", role.as_str())).spawn(move || -> Option<Endpoint<N>> {
+            if !settings::batch_priority() {
+                tracing::warn!(role = role.as_str(), "SCHED_BATCH refused: the receiver thread may preempt the tick");
+            }
             // The tick thread's t = 0, so that both judge time alike; none if it never started.
             let origin = origin_rx.recv().ok()?;
             Some(receiver.run(&MonotonicClock::starting_at(origin), &stop))

@@ -98,6 +98,18 @@ pub fn back_to_normal() {
     unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
 }
 
+/// `SCHED_BATCH` for the calling thread: a helper thread that must never delay the tick (a
+/// node's receiver thread). The scheduler then never lets it preempt a running thread on being
+/// woken, so a stream of wake-ups (a flood of datagrams) cannot push a tick that shares its CPU
+/// out of its time slice without `SCHED_FIFO`; it still gets its fair share of the CPU. False
+/// when refused (never, on Linux: lowering is always permitted).
+pub fn batch_priority() -> bool {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: `param` is a valid, initialized sched_param that outlives the call; pid 0 is the
+    // calling thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) == 0 }
+}
+
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`; false when refused. [`apply`] calls it; a process
 /// may call it earlier too, before its t = 0, so that the threads applying their settings after
 /// t = 0 find the memory locked (locking it takes milliseconds).
