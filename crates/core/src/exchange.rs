@@ -311,10 +311,10 @@ impl<const N: usize> WaveReceiver<N> {
         let y = self.output(t, wave);
         let credited = self.credited();
         for i in 0..N {
-            let e = 0.5 * y[i] * y[i] * self.dt;
-            // Rounding of the guard's scaling must not leave E_recv above the credit (nor lower
-            // it when the credit fell below: a debt).
-            self.received[i] += if self.guard { e.min((credited[i] - self.received[i]).max(0.0)) } else { e };
+            let e = self.received[i] + 0.5 * y[i] * y[i] * self.dt;
+            // Rounding of the guard's scaling must not leave E_recv above the credit (set to it
+            // exactly), nor lower it when the credit fell below it (a debt: it stays).
+            self.received[i] = if self.guard && e > credited[i] { credited[i].max(self.received[i]) } else { e };
         }
         y
     }
