@@ -52,6 +52,13 @@
 //! 4. **older than any network holds** (established sessions): `s > offset + 1 s`, a zero or a
 //!    backward timestamp.
 //!
+//! # Order
+//!
+//! Within a tracked session a datagram stamped later than the newest one mapped is mapped no
+//! earlier than it, so a sender's datagrams are released in the order sent (a datagram held up
+//! at the end of a probation, mapped at its late arrival, would otherwise be overtaken by the
+//! next, mapped by the estimate). Never after the arrival: the earlier one arrived first.
+//!
 //! # Sessions
 //!
 //! Two sessions are tracked per direction (the live one, and a restarted sender's new one). A
@@ -157,6 +164,9 @@ struct SessionClock {
     first_timestamp_ns: u64,
     last_admitted_ns: u64,
     buckets: [Option<Bucket>; WINDOW_BUCKETS],
+    /// The newest timestamp mapped by the estimate or at arrival in probation, and its send time:
+    /// a later timestamp is never mapped before it (the order of the sender's datagrams kept).
+    newest: Option<(u64, u64)>,
 }
 
 /// `rate * elapsed` at [`MAX_RATE_PPM`] (ns).
@@ -178,6 +188,7 @@ impl SessionClock {
             first_timestamp_ns: timestamp_ns,
             last_admitted_ns: arrival_ns,
             buckets: [None; WINDOW_BUCKETS],
+            newest: Some((timestamp_ns, arrival_ns)),
         };
         c.restart_probation(timestamp_ns, arrival_ns);
         c
@@ -259,8 +270,35 @@ impl SessionClock {
         self.last_admitted_ns = self.last_admitted_ns.max(arrival_ns);
     }
 
-    /// Map a datagram of this session (the rules of the module documentation).
+    /// Map a datagram of this session (the rules of the module documentation), no earlier than
+    /// the send time of an earlier timestamp of it ([`SessionClock::in_order`]).
     fn map(&mut self, timestamp_ns: u64, arrival_ns: u64) -> Mapped {
+        let m = self.map_alone(timestamp_ns, arrival_ns);
+        if m.by == MappedBy::Implausible {
+            return m;
+        }
+        self.in_order(timestamp_ns, m)
+    }
+
+    /// The sender's order kept: a datagram stamped after the newest mapped one is mapped no
+    /// earlier than it. (At the end of a probation, a datagram held up on its way, mapped at its
+    /// late arrival, would otherwise be released after the next one, mapped by the estimate;
+    /// a keyed node refuses the overtaken one as a replay.) Never after `m`'s arrival: the
+    /// earlier one arrived first.
+    fn in_order(&mut self, timestamp_ns: u64, mut m: Mapped) -> Mapped {
+        match self.newest {
+            Some((ts, t_send)) if timestamp_ns > ts => {
+                m.t_send_ns = m.t_send_ns.max(t_send);
+                self.newest = Some((timestamp_ns, m.t_send_ns));
+            }
+            Some(_) => {}
+            None => self.newest = Some((timestamp_ns, m.t_send_ns)),
+        }
+        m
+    }
+
+    /// [`SessionClock::map`] without the order rule.
+    fn map_alone(&mut self, timestamp_ns: u64, arrival_ns: u64) -> Mapped {
         if self.stale(arrival_ns) {
             if !self.plausible_against_anchor(timestamp_ns, arrival_ns) {
                 return Mapped::at_arrival(arrival_ns, MappedBy::Implausible);

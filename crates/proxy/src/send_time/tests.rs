@@ -450,3 +450,26 @@ proptest::proptest! {
         }
     }
 }
+
+/// A datagram held up on its way at the end of a probation (8 ms late), mapped at its arrival,
+/// is not overtaken by the next one, the first mapped by the estimate: send times follow the
+/// sender's order, each no later than its arrival.
+#[test]
+fn a_late_datagram_at_the_end_of_probation_is_not_overtaken() {
+    let mut m = SendTimeMap::default();
+    let g = Sender { id: 7, offset: S, latency: 50 * US };
+    let mut last = 0;
+    for k in 0..1000u64 {
+        let ts = k * TICK;
+        let (_, mut arrival) = g.at(ts);
+        // The last datagram of the first second arrives 8 ms late, with the three after it.
+        if (499..=502).contains(&k) {
+            arrival = arrival.max(g.at(502 * TICK).1 + 10 * US);
+        }
+        let mapped = m.map(g.id, ts, arrival);
+        assert!(mapped.t_send_ns >= last, "k {k}: {mapped:?} before the previous {last}");
+        assert!(mapped.t_send_ns <= arrival, "k {k}: {mapped:?} after its arrival {arrival}");
+        last = mapped.t_send_ns;
+    }
+    assert!(m.established(g.id));
+}
