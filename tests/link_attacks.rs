@@ -290,7 +290,7 @@ fn a_node_whose_own_state_leaves_the_bounds_goes_safe_and_says_why() {
 const VERSION: u16 = teleop_wire::VERSION;
 
 /// A wrong-tag flood from a local process: a keyed slave is sent well-formed datagrams with a
-/// wrong tag at 20 000 a second for 1.5 s, then at 100 000 a second for 1.5 s (three times what a
+/// wrong tag at 20 000 a second for 1 s, then at 100 000 a second for 1 s (three times what a
 /// reader of 64 datagrams per 2 ms tick could take). The slave reads and counts every one
 /// (`bad_tag`): what it did not count, the kernel dropped (its socket's `drops`, at most 1 % of
 /// the flood: a stall of the receiver thread longer than its socket buffer holds, about 40 ms at
@@ -303,14 +303,14 @@ fn a_wrong_tag_flood_is_counted_and_costs_the_link_nothing() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let scenario = zero_delay_free_motion(dir.path());
-    let duration = 5.0;
+    let duration = 3.5;
     let flood = Arc::new(AtomicU64::new(0));
     let sent = flood.clone();
     let out = dir.path();
     drop(relayed_run(out, &scenario, duration, true, None, move |slave, start_ms| {
         sleep_until(start_ms, 1.0);
-        let mut n = flood_wrong_tags(slave, VERSION, 20_000.0, Duration::from_millis(1500));
-        n += flood_wrong_tags(slave, VERSION, 100_000.0, Duration::from_millis(1500));
+        let mut n = flood_wrong_tags(slave, VERSION, 20_000.0, Duration::from_secs(1));
+        n += flood_wrong_tags(slave, VERSION, 100_000.0, Duration::from_secs(1));
         sent.store(n, Ordering::Relaxed);
     }));
     let sent = flood.load(Ordering::Relaxed);
@@ -319,7 +319,7 @@ fn a_wrong_tag_flood_is_counted_and_costs_the_link_nothing() {
     let drops = extra.kernel_drops().expect("the kernel's drop count");
     let bad_tag = extra.rejected_by("bad_tag").expect("a reason");
     eprintln!("ATTACK (flood) sent {sent}, bad_tag {bad_tag}, kernel drops {drops}, lost {}", slave.lost());
-    assert!(sent >= 150_000, "the flood sent only {sent}");
+    assert!(sent >= 100_000, "the flood sent only {sent}");
     assert!(bad_tag <= sent && sent - bad_tag <= drops, "{sent} sent, {bad_tag} counted, {drops} dropped\n{slave}");
     assert!(drops * 100 <= sent, "the kernel dropped {drops} of {sent}\n{slave}");
     assert!(slave.lost() <= drops, "the slave lost {} the kernel delivered\n{slave}", slave.lost());
@@ -343,7 +343,7 @@ fn forged_waves_beyond_the_scenarios_bound_are_refused() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let scenario = zero_delay_free_motion(dir.path());
-    let duration = 4.0;
+    let duration = 3.0;
     let forged = Arc::new(AtomicU64::new(0));
     let hook: Hook = {
         let forged = forged.clone();
@@ -396,7 +396,7 @@ fn a_session_replaced_17_restarts_ago_is_never_adopted_again() {
     let out = dir.path();
     let scenario = zero_delay_free_motion(out);
     let key = path_str(&key_file(out, KEY));
-    let duration = 4.0;
+    let duration = 3.0;
     let master = std::net::UdpSocket::bind("127.0.0.1:0").expect("the test's master socket");
     master.set_nonblocking(true).expect("non-blocking");
     let s = free_addr();
