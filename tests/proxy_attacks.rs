@@ -238,6 +238,7 @@ fn datagrams_from_strangers_are_refused_and_counted() {
         rng
     };
     let mut sent = [0u64; 2];
+    let paced = std::time::Instant::now();
     for i in 0..1000 {
         for (k, to) in targets.iter().enumerate() {
             let len = 36 + (next() % 80) as usize;
@@ -248,8 +249,10 @@ fn datagrams_from_strangers_are_refused_and_counted() {
             stranger.send_to(&bytes, to).expect("send");
             sent[k] += 1;
         }
-        // 1000 rounds over ~3 s, ending well before the run does (5 s).
-        std::thread::sleep(Duration::from_millis(3));
+        // 1000 rounds over 3 s on an absolute schedule (sleeps that overshoot do not add up),
+        // ending well before the run does (5 s).
+        let next = paced + Duration::from_millis(3 * (i + 1));
+        std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
         assert!(session_time_s(trio.start_ms) < 4.5, "the attack ran too long");
     }
     trio.finish(30);
