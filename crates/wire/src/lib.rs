@@ -284,23 +284,18 @@ pub struct EncodeError {
     pub needed: usize,
 }
 
-/// The fixed header, as bincode encodes it (declaration order = wire order).
+/// The fixed header, as bincode encodes it (declaration order = wire order; a nested struct adds
+/// no bytes): the prefix every version shares, then this version's fields.
 #[derive(Debug, Clone, Copy, Encode, Decode)]
 struct Header {
-    magic: [u8; 4],
-    version: u16,
-    kind: u8,
-    joints: u8,
-    session_id: u64,
-    sequence: u64,
-    timestamp_ns: u64,
+    peek: Peek,
     echo_session: u64,
     flags: u32,
     challenge: u32,
     echo_challenge: u32,
 }
 
-/// The bytes every version shares: what a forwarder reads.
+/// The bytes every version shares (0 to 31): what a forwarder reads.
 #[derive(Debug, Clone, Copy, Encode, Decode)]
 struct Peek {
     magic: [u8; 4],
@@ -323,13 +318,15 @@ pub fn encode(msg: &StateMessage, buf: &mut [u8]) -> Result<usize, EncodeError> 
         return Err(EncodeError { len: buf.len(), needed });
     }
     let header = Header {
-        magic: MAGIC,
-        version: VERSION,
-        kind: msg.kind as u8,
-        joints: msg.joints,
-        session_id: msg.session_id,
-        sequence: msg.sequence,
-        timestamp_ns: msg.timestamp_ns,
+        peek: Peek {
+            magic: MAGIC,
+            version: VERSION,
+            kind: msg.kind as u8,
+            joints: msg.joints,
+            session_id: msg.session_id,
+            sequence: msg.sequence,
+            timestamp_ns: msg.timestamp_ns,
+        },
         echo_session: msg.echo_session,
         flags: msg.flags,
         challenge: msg.challenge,
@@ -441,16 +438,16 @@ pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, Decode
         Auth::Plain | Auth::Unchecked => {}
     }
     let header: Header = get(&bytes[..HEADER_LEN]).ok_or(DecodeError::TooShort { len, min: HEADER_LEN })?;
-    let kind = Kind::from_byte(header.kind).ok_or(DecodeError::BadKind { found: header.kind })?;
+    let kind = Kind::from_byte(header.peek.kind).ok_or(DecodeError::BadKind { found: header.peek.kind })?;
     if let Some(expected) = expect.kind.filter(|&k| k != kind) {
         return Err(DecodeError::UnexpectedKind { found: kind, expected });
     }
-    let n = header.joints as usize;
+    let n = header.peek.joints as usize;
     if n == 0 || n > MAX_JOINTS {
-        return Err(DecodeError::BadJointCount { found: header.joints });
+        return Err(DecodeError::BadJointCount { found: header.peek.joints });
     }
     if let Some(expected) = expect.joints.filter(|&j| j != n) {
-        return Err(DecodeError::UnexpectedJointCount { found: header.joints, expected });
+        return Err(DecodeError::UnexpectedJointCount { found: header.peek.joints, expected });
     }
     if header.flags & !FLAG_AUTH != 0 {
         return Err(DecodeError::BadFlags { found: header.flags });
@@ -476,14 +473,14 @@ pub fn decode_with(bytes: &[u8], expect: &Expect) -> Result<StateMessage, Decode
     }
     Ok(StateMessage {
         kind,
-        session_id: header.session_id,
-        sequence: header.sequence,
-        timestamp_ns: header.timestamp_ns,
+        session_id: header.peek.session_id,
+        sequence: header.peek.sequence,
+        timestamp_ns: header.peek.timestamp_ns,
         echo_session: header.echo_session,
         flags: header.flags,
         challenge: header.challenge,
         echo_challenge: header.echo_challenge,
-        joints: header.joints,
+        joints: header.peek.joints,
         q,
         qd,
         energy,
