@@ -201,7 +201,7 @@ fn run_with<const N: usize, R: RobotKind<N>>(
         );
     }
 
-    let granted = crate::link::set_receive_buffer(&socket, crate::link::RECEIVE_BUFFER).unwrap_or(0);
+    let granted = teleop_rt::udp::set_receive_buffer(&socket, crate::link::RECEIVE_BUFFER).unwrap_or(0);
     if granted < crate::link::RECEIVE_BUFFER {
         tracing::info!(
             role = role.as_str(),
@@ -269,7 +269,7 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     };
     let endpoint = endpoint.ok().flatten().ok_or(NodeError::ReceiverThread)?;
     let mut tick = node.summary(&endpoint);
-    tick.packets.kernel_drops = crate::link::kernel_drops(&stats_socket);
+    tick.packets.kernel_drops = teleop_rt::udp::kernel_drops(&stats_socket);
     let NodeTick { rows, events, .. } = node;
     drop(rows);
     drop(events);

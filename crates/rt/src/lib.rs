@@ -7,6 +7,7 @@
 pub mod rxstamp;
 pub mod settings;
 pub mod timing;
+pub mod udp;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

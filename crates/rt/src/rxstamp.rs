@@ -34,28 +34,7 @@ pub struct KernelStamp(pub i128);
 
 /// Ask the kernel to stamp every datagram `sock` receives ([`recv_stamped`] returns the stamps).
 pub fn enable(sock: &UdpSocket) -> io::Result<()> {
-    let on: libc::c_int = 1;
-    set_timestampns(sock, &on)
-}
-
-/// `setsockopt(SOL_SOCKET, SO_TIMESTAMPNS, on)`.
-fn set_timestampns(sock: &UdpSocket, on: &libc::c_int) -> io::Result<()> {
-    // SAFETY: the descriptor is the open socket `sock` borrows for the call; the option value is
-    // a live `c_int` of the length passed, which the kernel only reads.
-    let r = unsafe {
-        libc::setsockopt(
-            sock.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_TIMESTAMPNS,
-            (on as *const libc::c_int).cast(),
-            size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    if r == 0 {
-        Ok(())
-    } else {
-        Err(io::Error::last_os_error())
-    }
+    crate::udp::set_option(sock, libc::SO_TIMESTAMPNS, 1)
 }
 
 /// Receive one datagram into `buf` like [`UdpSocket::recv_from`] (the same timeout, the same
