@@ -135,9 +135,7 @@ fn one_absurd_sample_is_refused() {
             // (the genuine k + 1 comes 2 ms later, and is refused as a replay by a keyed slave
             // that took the forgery).
             if t >= 2.0 && forged.load(Ordering::Relaxed) == 0 {
-                let mut d = Datagram::parse(bytes);
-                d.sequence += 1;
-                d.timestamp_ns += 2_000_000;
+                let mut d = Datagram::parse(bytes).successor();
                 d.q[0] = 1e300;
                 socket.send_to(&d.to_bytes(Some(KEY)), to).expect("send");
                 forged.store(1, Ordering::Relaxed);
@@ -349,9 +347,7 @@ fn forged_waves_beyond_the_scenarios_bound_are_refused() {
         let forged = forged.clone();
         Box::new(move |bytes, t, socket, to| {
             if (2.0..2.06).contains(&t) {
-                let mut d = Datagram::parse(bytes);
-                d.sequence += 1;
-                d.timestamp_ns += 2_000_000;
+                let mut d = Datagram::parse(bytes).successor();
                 d.qd = vec![19.9; d.qd.len()];
                 socket.send_to(&d.to_bytes(None), to).expect("send");
                 forged.fetch_add(1, Ordering::Relaxed);

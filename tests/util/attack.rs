@@ -153,6 +153,12 @@ impl Datagram {
         }
     }
 
+    /// The datagram its sender would send next (the next sequence number, one 2 ms tick later),
+    /// the rest unchanged: what a forger puts in front of the genuine one.
+    pub fn successor(&self) -> Datagram {
+        Datagram { sequence: self.sequence + 1, timestamp_ns: self.timestamp_ns + 2_000_000, ..self.clone() }
+    }
+
     /// The bytes; tagged under `key` when `tagged` (a key is then required).
     pub fn to_bytes(&self, key: Option<[u8; 32]>) -> Vec<u8> {
         let mut b = Vec::with_capacity(256);

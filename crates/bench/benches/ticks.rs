@@ -59,19 +59,25 @@ fn added_controller_ticks(c: &mut Criterion) {
     let Exchange::Wave(link) = wave.exchange() else { unreachable!("a wave controller exchanges waves") };
     let mut channel = WaveChannel::<3>::new(&link, 0.002);
     let mut seq = 0u64;
-    c.bench_function("wave slave tick (credit + sample_in_use + channel + command + update + book), 3 joints", |b| {
-        b.iter(|| {
-            seq += 1;
-            let raw = observation((seq % 1000) as usize);
-            channel.credit(seq, &raw.remote_qd, 0.002);
-            channel.sample_in_use(raw.t, Some(raw.t - 0.3));
-            let obs = Observation { remote_qd: channel.incoming(raw.t, &raw.remote_qd), ..raw };
-            let cmd = wave.command(black_box(&obs));
-            wave.update(&obs, black_box(&qdd), 0.002);
-            channel.book(raw.t, &raw.remote_qd, &cmd.wave);
-            black_box(cmd)
-        })
-    });
+    // The sender's claim of its sent energy, as a wave datagram carries it.
+    let mut claim = teleop_core::Vector::<3>::zeros();
+    c.bench_function(
+        "wave slave tick (credit_through + sample_in_use + channel + command + update + book), 3 joints",
+        |b| {
+            b.iter(|| {
+                seq += 1;
+                let raw = observation((seq % 1000) as usize);
+                claim += raw.remote_qd.map(|w| 0.5 * w * w * 0.002);
+                channel.credit_through(seq, &claim);
+                channel.sample_in_use(raw.t, Some(raw.t - 0.3));
+                let obs = Observation { remote_qd: channel.incoming(raw.t, &raw.remote_qd), ..raw };
+                let cmd = wave.command(black_box(&obs));
+                wave.update(&obs, black_box(&qdd), 0.002);
+                channel.book(raw.t, &raw.remote_qd, &cmd.wave);
+                black_box(cmd)
+            })
+        },
+    );
 }
 
 fn plant_tick(c: &mut Criterion) {

@@ -197,8 +197,8 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             period_ns: s.period_us * 1000,
             wave_bound: side.wave_bound().unwrap_or(f64::INFINITY),
         };
-        let mut endpoint = Endpoint::new(link, initial_remote, bounds);
-        let heard = endpoint.take_heard();
+        let endpoint = Endpoint::new(link, initial_remote, bounds);
+        let heard = endpoint.snapshot();
         let core = NodeCore {
             role,
             outbox: Outbox::new(endpoint.config()),
