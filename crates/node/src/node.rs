@@ -230,13 +230,13 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     let ticks = opts.scenario.ticks();
     let period_ns = opts.scenario.period_us * 1000;
     let spin_ns = opts.runtime.spin_us * 1000;
-    let Runtime { rt: rt_mode, rt_priority: prio, cpu, start_at, .. } = opts.runtime;
+    let Runtime { rt: rt_mode, rt_priority: prio, cpu, start_at, fair_slice_ns, .. } = opts.runtime;
     let meter = settings::CpuMeter::start();
     let (status_tx, status_rx) = bounded::<RtStatus>(1);
     let tick_thread = std::thread::Builder::new().name(format!("{}-tick", role.as_str())).spawn(
         move || -> Result<(NodeTick<N, R>, RtStatus, bool), settings::RtError> {
             let _stop_receiver = StopOnDrop(receiver_stop);
-            let status = settings::apply(rt_mode, prio, cpu)?;
+            let status = settings::apply(rt_mode, prio, cpu, fair_slice_ns)?;
             let _ = status_tx.try_send(status.clone());
             let mut node = node;
             let origin = teleop_rt::timing::wait_until(start_at);

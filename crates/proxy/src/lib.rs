@@ -163,7 +163,7 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<ProxySummary, Pr
     let logger =
         std::thread::Builder::new().name("packet-log".into()).spawn(move || write_log(log_path, log_rx, recorder))?;
 
-    let Runtime { rt: rt_mode, rt_priority: prio, cpu, spin_us, .. } = opts.runtime;
+    let Runtime { rt: rt_mode, rt_priority: prio, cpu, spin_us, fair_slice_ns, .. } = opts.runtime;
     let mut receivers = Vec::new();
     for (ingress, sock) in [(master_to_slave, sock_m.try_clone()?), (slave_to_master, sock_s.try_clone()?)] {
         let shared = shared.clone();
@@ -176,7 +176,7 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<ProxySummary, Pr
                 // time just below the release thread, they are not; they sleep in `recv` and
                 // work microseconds per datagram. What is refused here is refused for the
                 // release thread too (the same mode and rights), which reports it.
-                let _ = settings::apply(rt_mode, prio - 1, None);
+                let _ = settings::apply(rt_mode, prio - 1, None, 0);
                 receive(ingress, sock, clock, &shared, &stop)
             },
         )?);
@@ -188,7 +188,7 @@ pub fn run(opts: ProxyOptions, stop: Arc<AtomicBool>) -> Result<ProxySummary, Pr
     let targets = [(sock_s, opts.slave), (sock_m, opts.master)];
     let timing = SchedulerTiming { clock, spin_ns: spin_us * 1000, end_ns };
     let scheduler = std::thread::Builder::new().name("release".into()).spawn(move || {
-        let status = settings::apply(rt_mode, prio, cpu)?;
+        let status = settings::apply(rt_mode, prio, cpu, fair_slice_ns)?;
         let r = schedule(&sched_shared, egress, &targets, timing, &sched_stop, &log_tx);
         settings::back_to_normal();
         Ok::<_, RtError>((r, status))

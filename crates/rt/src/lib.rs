@@ -34,6 +34,13 @@ pub struct RuntimeArgs {
     /// for the nodes, 40 for the proxy.
     #[arg(long)]
     pub spin_us: Option<u64>,
+    /// When the time-keeping thread runs without SCHED_FIFO (refused, or --rt off), ask the
+    /// kernel's fair scheduler for this time slice (us): on Linux 6.12 and later a thread with a
+    /// shorter slice than the running one preempts it on waking, so the tick does not wait out
+    /// another thread's slice of milliseconds. Needs no privilege. 0 leaves the kernel's
+    /// default. Range 100..=100000.
+    #[arg(long, default_value_t = 100)]
+    pub fair_slice_us: u64,
     /// Start the session clock at this wall-clock time (ms since the Unix epoch), so that the
     /// master, the slave and the proxy share t = 0. Default: start at once.
     #[arg(long)]
@@ -70,6 +77,8 @@ pub struct Runtime {
     pub rt_priority: i32,
     pub cpu: Option<usize>,
     pub spin_us: u64,
+    /// The fair-class slice to ask for without SCHED_FIFO (ns); 0: the kernel's default.
+    pub fair_slice_ns: u64,
     pub start_at: Option<SystemTime>,
 }
 
@@ -80,6 +89,8 @@ pub enum RuntimeArgsError {
     NoSuchCpu { cpu: usize, last: usize },
     #[error("--spin-us {0}: must be at most 10000 (10 ms)")]
     SpinTooLong(u64),
+    #[error("--fair-slice-us {0}: must be 0 (the kernel's default) or 100..=100000 (the range the kernel accepts)")]
+    FairSlice(u64),
 }
 
 impl RuntimeArgs {
@@ -95,11 +106,15 @@ impl RuntimeArgs {
         if spin_us > 10_000 {
             return Err(RuntimeArgsError::SpinTooLong(spin_us));
         }
+        if self.fair_slice_us != 0 && !(100..=100_000).contains(&self.fair_slice_us) {
+            return Err(RuntimeArgsError::FairSlice(self.fair_slice_us));
+        }
         Ok(Runtime {
             rt: self.rt,
             rt_priority: self.rt_priority.unwrap_or(defaults.rt_priority),
             cpu: self.cpu,
             spin_us,
+            fair_slice_ns: self.fair_slice_us * 1000,
             start_at: self.start_at_unix_ms.map(timing::unix_ms),
         })
     }
@@ -167,6 +182,9 @@ mod tests {
         .unwrap();
         assert_eq!((r.rt, r.rt_priority, r.spin_us), (RtMode::Off, 90, 7));
         assert_eq!(r.start_at, Some(timing::unix_ms(1000)));
+        assert_eq!(Cli::parse_from(["x"]).runtime.resolve(NODE).unwrap().fair_slice_ns, 100_000);
+        let r = Cli::parse_from(["x", "--fair-slice-us", "0"]).runtime.resolve(NODE).unwrap();
+        assert_eq!(r.fair_slice_ns, 0, "0 keeps the kernel's slice");
     }
 
     #[test]
@@ -177,5 +195,9 @@ mod tests {
         assert!(matches!(many, Err(RuntimeArgsError::NoSuchCpu { cpu: 100000, .. })), "{many:?}");
         let spin = Cli::parse_from(["x", "--spin-us", "20000"]).runtime.resolve(NODE);
         assert_eq!(spin, Err(RuntimeArgsError::SpinTooLong(20000)));
+        for us in [1, 99, 100_001] {
+            let slice = Cli::parse_from(["x", "--fair-slice-us", &us.to_string()]).runtime.resolve(NODE);
+            assert_eq!(slice, Err(RuntimeArgsError::FairSlice(us)));
+        }
     }
 }

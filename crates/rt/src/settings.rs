@@ -26,6 +26,10 @@ pub struct RtStatus {
     /// `/dev/cpu_dma_latency` held at 0 us for the run (no deep idle states: the PM QoS request
     /// cyclictest makes too), where permitted.
     pub cpu_dma_latency_zero: bool,
+    /// The fair scheduler's time slice of the thread (ns) when it runs without `SCHED_FIFO` and
+    /// asked for one (`--fair-slice-us`), as the kernel reports it after the request.
+    #[serde(default)]
+    pub fair_slice_ns: Option<u64>,
     /// One line per setting that could not be applied.
     pub warnings: Vec<String>,
 }
@@ -52,8 +56,25 @@ fn hold_cpu_dma_latency_zero() -> bool {
 }
 
 /// Apply the settings to the calling thread (and `mlockall` and the PM QoS request to the
-/// process).
-pub fn apply(mode: RtMode, priority: i32, cpu: Option<usize>) -> Result<RtStatus, RtError> {
+/// process). A thread left without `SCHED_FIFO` (`off`, or refused under `try`) asks for a fair
+/// slice of `fair_slice_ns` when that is not 0 ([`request_slice`]).
+pub fn apply(mode: RtMode, priority: i32, cpu: Option<usize>, fair_slice_ns: u64) -> Result<RtStatus, RtError> {
+    let mut status = apply_rt(mode, priority, cpu)?;
+    if !status.sched_fifo && fair_slice_ns > 0 {
+        if request_slice(fair_slice_ns) {
+            status.fair_slice_ns = current_slice_ns();
+        } else {
+            status.warnings.push(format!(
+                "fair-scheduler slice of {} us refused: {}",
+                fair_slice_ns / 1000,
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    Ok(status)
+}
+
+fn apply_rt(mode: RtMode, priority: i32, cpu: Option<usize>) -> Result<RtStatus, RtError> {
     let mut status = RtStatus { priority, cpu: None, ..RtStatus::default() };
     if mode == RtMode::Off {
         return Ok(status);
@@ -116,6 +137,70 @@ pub fn batch_priority() -> bool {
 pub fn lock_all_memory() -> bool {
     // SAFETY: mlockall takes only flags and touches no memory of ours.
     unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 }
+}
+
+/// Ask the kernel's fair scheduler (EEVDF, Linux 6.12 and later) for a time slice of
+/// `slice_ns` for the calling thread, which stays `SCHED_OTHER` at its nice level. A task whose
+/// slice is shorter than the running task's preempts it on waking, so a tick that shares its CPU
+/// with a busy thread waits at most about that thread's remaining... no: at most one short slice
+/// rather than a default slice of milliseconds. Needs no privilege; the kernel clamps the slice to
+/// 0.1-100 ms. False when refused (older kernels ignore the field or reject the call).
+pub fn request_slice(slice_ns: u64) -> bool {
+    #[repr(C)]
+    struct SchedAttr {
+        size: u32,
+        sched_policy: u32,
+        sched_flags: u64,
+        sched_nice: i32,
+        sched_priority: u32,
+        sched_runtime: u64,
+        sched_deadline: u64,
+        sched_period: u64,
+    }
+    // SAFETY: getpriority takes only integers.
+    let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    let attr = SchedAttr {
+        size: std::mem::size_of::<SchedAttr>() as u32,
+        sched_policy: libc::SCHED_OTHER as u32,
+        sched_flags: 0,
+        sched_nice: nice,
+        sched_priority: 0,
+        sched_runtime: slice_ns,
+        sched_deadline: 0,
+        sched_period: 0,
+    };
+    // SAFETY: `attr` is a valid, initialized sched_attr of the size it declares (the kernel's
+    // SCHED_ATTR_SIZE_VER0 layout) that outlives the call; pid 0 is the calling thread.
+    unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0u32) == 0 }
+}
+
+/// The calling thread's fair-class slice (ns) as the kernel reports it, or `None` when the
+/// kernel does not report one.
+pub fn current_slice_ns() -> Option<u64> {
+    #[repr(C)]
+    #[derive(Default)]
+    struct SchedAttr {
+        size: u32,
+        sched_policy: u32,
+        sched_flags: u64,
+        sched_nice: i32,
+        sched_priority: u32,
+        sched_runtime: u64,
+        sched_deadline: u64,
+        sched_period: u64,
+    }
+    let mut attr = SchedAttr::default();
+    // SAFETY: `attr` is writable and of the size passed; pid 0 is the calling thread.
+    let rc = unsafe {
+        libc::syscall(
+            libc::SYS_sched_getattr,
+            0,
+            &mut attr as *mut SchedAttr,
+            std::mem::size_of::<SchedAttr>() as u32,
+            0u32,
+        )
+    };
+    (rc == 0 && attr.sched_runtime > 0).then_some(attr.sched_runtime)
 }
 
 /// `SCHED_FIFO` at `priority` for the calling thread; false when refused.
@@ -183,4 +268,24 @@ pub struct CpuUsage {
     pub cpu_time_s: f64,
     /// CPU time over wall time (1.0 = one core busy all the time).
     pub cpu_share_of_one_core: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The request reaches the kernel with the layout it expects: on this project's kernels
+    /// (Linux 6.12 and later) the thread's slice reads back as asked; the thread's policy stays
+    /// the fair class.
+    #[test]
+    fn a_fair_slice_is_requested_and_read_back() {
+        std::thread::spawn(|| {
+            assert!(request_slice(250_000), "refused: {}", std::io::Error::last_os_error());
+            assert_eq!(current_slice_ns(), Some(250_000));
+            // SAFETY: sched_getscheduler takes only the pid (0: this thread).
+            assert_eq!(unsafe { libc::sched_getscheduler(0) }, libc::SCHED_OTHER);
+        })
+        .join()
+        .expect("the thread ran");
+    }
 }

@@ -416,3 +416,85 @@ fn rejections_and_sessions_are_reported_as_events() {
     m.state_from_slave([0.0; 3]);
     assert!(m.tick().events.is_empty(), "nothing new to report");
 }
+
+/// A flood of datagrams that fail authentication, interleaved with the slave's genuine ones at
+/// random places, through the receiving half on its own (as the receiver thread runs it: each
+/// datagram judged, then published into the slot the tick takes): every forged datagram is
+/// counted `bad_tag`, every genuine one is taken and used at the next tick, none is lost, and the
+/// link tracks throughout.
+#[test]
+fn a_flood_interleaved_with_the_peers_datagrams_costs_the_link_nothing() {
+    use crate::link::HeardSlot;
+    let s = scenario("");
+    let Setup::Phantom(sides) = &s.setup else { panic!("a PHANToM scenario") };
+    let key = teleop_wire::Key::new([7; 32]);
+    let config = CoreConfig {
+        role: SideName::Master,
+        session_id: MASTER_SESSION,
+        peer: peer(),
+        accept_from: None,
+        key: Some(key.clone()),
+    };
+    let (mut core, mut endpoint) = NodeCore::new(&s, sides, s.require_controller("paper").expect("has it"), config);
+    let slot = HeardSlot::new(endpoint.snapshot());
+    let forger = teleop_wire::Key::new([8; 32]);
+    let (ticks, per_tick) = (300u64, 40u64);
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng
+    };
+    let mut buf = [0u8; MAX_DATAGRAM];
+    let mut tx = [0u8; MAX_DATAGRAM];
+    let mut forged_seq = 1_000_000u64;
+    for k in 0..ticks {
+        // The slave's sample of tick k, at a random place among the tick's forged datagrams.
+        let q = [0.001 * k as f64, -0.0005 * k as f64, 0.002];
+        let genuine_at = next() % (per_tick + 1);
+        for i in 0..=per_tick {
+            let now = k * PERIOD_NS + 10_000 + i * (PERIOD_NS - 20_000) / (per_tick + 1);
+            let (msg, key, expect) = if i == genuine_at {
+                (StateMessage::new(Kind::SlaveState, SLAVE_SESSION, k, k * PERIOD_NS, &q, &[0.0; 3]), &key, true)
+            } else {
+                // Well-formed, from the slave's address, naming the slave's session, the current
+                // echo and a newer sequence number: only the tag is wrong.
+                forged_seq += 1;
+                let f = [f64::from(next() as u16) * 1e-5; 3];
+                (
+                    StateMessage::new(Kind::SlaveState, SLAVE_SESSION, forged_seq, k * PERIOD_NS, &f, &[0.0; 3]),
+                    &forger,
+                    false,
+                )
+            };
+            // The slave echoes the master's session and its current challenge.
+            let msg = msg.expect("valid").echoing(MASTER_SESSION, endpoint.challenge());
+            let n = teleop_wire::encode_authenticated(&msg, key, &mut buf).expect("fits");
+            let r = endpoint.handle(now, peer(), &buf[..n]);
+            if expect {
+                assert!(r.is_ok(), "tick {k}: the slave's datagram refused: {r:?}");
+            } else {
+                assert_eq!(r, Err(Reject::BadTag), "tick {k}, datagram {i}");
+            }
+            slot.publish(endpoint.take_heard());
+        }
+        let heard = slot.try_take().expect("no receiver holds the slot");
+        let tick = k + 1;
+        let slot_at = TickSlot { index: tick, deadline_ns: tick * PERIOD_NS, lateness_ns: 1_000, skipped: 0 };
+        let out = core.tick(slot_at, tick * PERIOD_NS + 1_000, heard, &mut tx);
+        assert!(out.transmit.is_some(), "tick {tick} sends");
+        core.record_send(true);
+        assert_eq!(core.watchdog().state(), LinkState::Tracking, "tick {tick}");
+        let cols = core.columns().header();
+        let row = out.row.expect("a row");
+        for (j, qj) in q.iter().enumerate() {
+            let i = cols.iter().position(|h| *h == format!("qs{}", j + 1)).expect("a column");
+            assert_eq!(row.values()[i], *qj, "tick {tick}: the slave's newest sample is the one in use");
+        }
+    }
+    assert_eq!(endpoint.rejections().get(Reject::BadTag), ticks * per_tick);
+    assert_eq!(endpoint.rejections().total(), ticks * per_tick, "nothing else refused");
+    let counts = endpoint.counts();
+    assert_eq!((counts.received, counts.lost), (ticks, 0));
+}
