@@ -108,8 +108,11 @@ fn wave_energy_guard_holds_on_every_shipped_scenario() {
         assert_eq!(s.failure, None, "{name}");
         let p = s.passivity.as_ref().unwrap_or_else(|| panic!("{name}: no passivity in summary.json"));
         for (side, c) in [("master", &p.master), ("slave", &p.slave)] {
-            assert_eq!(c.min_sent_minus_received_j.len(), 3, "{name} {side}");
-            for j in 0..3 {
+            // One entry per joint: the shipped arms have 2, 3, 6 and 7.
+            let n = c.e_recv_j.len();
+            assert!([2, 3, 6, 7].contains(&n), "{name} {side}: {n} joints");
+            assert_eq!((c.min_sent_minus_received_j.len(), c.min_reservoir_j.len()), (n, n), "{name} {side}");
+            for j in 0..n {
                 let margin = c.min_sent_minus_received_j[j];
                 assert!(margin >= 0.0, "{name} {side} joint {}: min E_sent - E_recv = {margin:e} J", j + 1);
                 assert!(c.min_reservoir_j[j] >= 0.0, "{name} {side} joint {}: {:e}", j + 1, c.min_reservoir_j[j]);

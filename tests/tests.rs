@@ -12,6 +12,7 @@ mod link_attacks;
 mod network;
 mod proxy_attacks;
 mod recording;
+mod robots;
 mod snapshot;
 mod sweep;
 mod two_hosts;

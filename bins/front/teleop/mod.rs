@@ -9,6 +9,7 @@
 //! whose conditions the controller's check does not prove, without `--allow-unproven-gains`.
 
 mod mcap_cmd;
+mod robot_cmd;
 mod sweep_cmd;
 
 use std::path::{Path, PathBuf};
@@ -90,6 +91,9 @@ enum Command {
     Sweep(sweep_cmd::SweepArgs),
     /// List the controllers this executable knows, with their scenario tables and columns.
     Controllers,
+    /// Check a URDF: print the chain as the toolkit models it, or (--json) its dynamics at one
+    /// state.
+    Robot(robot_cmd::RobotArgs),
     /// The master side as a real-time process (the `master` executable).
     Master(NodeArgs),
     /// The slave side as a real-time process (the `slave` executable).
@@ -219,6 +223,7 @@ fn run(cmd: Command, registry: &Registry) -> Result<(), Failure> {
             print!("{}", controllers(registry));
             Ok(())
         }
+        Command::Robot(args) => robot_cmd::run(&args),
         Command::Master(args) => crate::node::run(SideName::Master, args, registry),
         Command::Slave(args) => crate::node::run(SideName::Slave, args, registry),
         Command::DelayProxy(args) => crate::proxy::run(args),

@@ -24,7 +24,7 @@ fn observation(k: usize) -> Observation<3> {
 }
 
 fn controller_tick(c: &mut Criterion) {
-    let mut ctrl = PaperController::<3>::new(PaperGains::SLAVE, 0.2);
+    let mut ctrl = PaperController::<3>::new(PaperGains::SLAVE, Vector::repeat(0.2));
     let qdd = Vector::<3>::new(0.5, -0.3, 0.1);
     let mut k = 0usize;
     c.bench_function("paper controller tick (command + update), 3 joints", |b| {
@@ -43,7 +43,7 @@ fn controller_tick(c: &mut Criterion) {
 fn added_controller_ticks(c: &mut Criterion) {
     let robot = Phantom::default();
     let qdd = Vector::<3>::new(0.5, -0.3, 0.1);
-    let mut pd = PdController::new(PdGains::<3>::SLAVE, 0.2, robot);
+    let mut pd = PdController::new(PdGains::<3>::SLAVE, Vector::repeat(0.2), robot);
     let mut k = 0usize;
     c.bench_function("pd controller tick (command + update), 3 joints", |b| {
         b.iter(|| {
@@ -55,7 +55,7 @@ fn added_controller_ticks(c: &mut Criterion) {
         })
     });
     let gains = WaveGains { delay_gain: DelayGain::Estimated, ..WaveGains::DEFAULT };
-    let mut wave = WaveController::new(SideName::Slave, gains, 0.2, robot, DelayProfile::ZERO);
+    let mut wave = WaveController::new(SideName::Slave, gains, Vector::repeat(0.2), robot, DelayProfile::ZERO);
     let Exchange::Wave(link) = wave.exchange() else { unreachable!("a wave controller exchanges waves") };
     let mut channel = WaveChannel::<3>::new(&link, 0.002);
     let mut seq = 0u64;

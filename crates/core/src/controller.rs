@@ -64,11 +64,11 @@ impl<const N: usize> Command<N> {
 
 /// The actuator stage for a physical desired torque `tau_des` (Nm), shared by every controller
 /// that computes one (P+d, wave variables, the watchdog's safe state): `taubar = tau_des / tau_M`,
-/// `tau = clip(P(taubar))`. Scaled so that `dtau / dtau_des = 1` at 0, so gains on `tau_des` are
+/// `tau = clip(P(taubar))`, per joint with that joint's `tau_M`. Scaled so that `dtau / dtau_des = 1` at 0, so gains on `tau_des` are
 /// physical for small torques (docs/CONTROLLERS.md section 0).
 #[inline]
-pub fn actuate<const N: usize>(tau_des: &Vector<N>, tau_max: f64) -> Command<N> {
-    let taubar = tau_des / tau_max;
+pub fn actuate<const N: usize>(tau_des: &Vector<N>, tau_max: &Vector<N>) -> Command<N> {
+    let taubar = tau_des.component_div(tau_max);
     Command::torque(taubar, saturation::smooth_vec(&taubar, tau_max))
 }
 
@@ -167,7 +167,7 @@ pub const ESTIMATE_FLOOR: f64 = 1e-12;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperController<const N: usize> {
     pub gains: PaperGains,
-    pub tau_max: f64,
+    pub tau_max: Vector<N>,
     y: [Vector<N>; 4],
     w1: f64,
     w2: f64,
@@ -175,7 +175,7 @@ pub struct PaperController<const N: usize> {
 }
 
 impl<const N: usize> PaperController<N> {
-    pub fn new(gains: PaperGains, tau_max: f64) -> Self {
+    pub fn new(gains: PaperGains, tau_max: Vector<N>) -> Self {
         PaperController {
             gains,
             tau_max,
@@ -223,7 +223,7 @@ pub fn switching(product: f64, previous: f64) -> f64 {
 impl<const N: usize> Controller<N> for PaperController<N> {
     fn command(&self, obs: &Observation<N>) -> Command<N> {
         let taubar = self.generalized_torque(obs);
-        Command::torque(taubar, saturation::smooth_vec(&taubar, self.tau_max))
+        Command::torque(taubar, saturation::smooth_vec(&taubar, &self.tau_max))
     }
 
     fn update(&mut self, obs: &Observation<N>, qdd: &Vector<N>, dt: f64) {
@@ -291,12 +291,12 @@ impl BaselineGains {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BaselineController<const N: usize, R> {
     pub gains: BaselineGains,
-    pub tau_max: f64,
+    pub tau_max: Vector<N>,
     pub nominal: R,
 }
 
 impl<const N: usize, R: Robot<N>> BaselineController<N, R> {
-    pub fn new(gains: BaselineGains, tau_max: f64, nominal: R) -> Self {
+    pub fn new(gains: BaselineGains, tau_max: Vector<N>, nominal: R) -> Self {
         BaselineController { gains, tau_max, nominal }
     }
 }
@@ -306,7 +306,7 @@ impl<const N: usize, R: Robot<N>> Controller<N> for BaselineController<N, R> {
         let g = &self.gains;
         let e = obs.error();
         let taubar = self.nominal.gravity(&obs.q) - e.map(|x| g.kp * (g.lambda * x).tanh()) - obs.qd * g.damping;
-        Command::torque(taubar, saturation::clip_vec(&taubar, self.tau_max))
+        Command::torque(taubar, saturation::clip_vec(&taubar, &self.tau_max))
     }
 
     fn update(&mut self, _obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {}

@@ -3,6 +3,8 @@
 //! wave scheme's passivity report (docs/CONTROLLERS.md 1.4, 2.8). Reports carry every number so a user
 //! can see why a check fails; the P+d and wave reports render (`Display`) as docs/CONTROLLERS.md shows.
 
+use std::f64::consts::PI;
+
 use crate::controller::{BaselineGains, PaperGains};
 use crate::delay::DelayProfile;
 use crate::math::{Matrix, Vector};
@@ -59,6 +61,9 @@ impl PaperReport {
 ///
 /// Also checks one implementation condition of the explicit Euler update: `psi11 dt < 1` and
 /// `psi21 dt < 1`, without which the estimates can step below zero.
+///
+/// The paper has one `tau_M` for every joint; with a limit per joint, pass the largest: each
+/// condition only gets harder as `tau_M` grows, so the largest covers every joint.
 pub fn check_paper(side: &'static str, g: &PaperGains, tau_max: f64, incoming_rate_bound: f64, dt: f64) -> PaperReport {
     let lam = g.lambda_max_k3();
     let b1 = g.p1 - (g.k2 + lam) * tau_max / 2.0;
@@ -87,13 +92,14 @@ pub fn check_paper(side: &'static str, g: &PaperGains, tau_max: f64, incoming_ra
     PaperReport { side, conditions, theta_interval }
 }
 
-/// The design rule of [34] for one side: `gamma_i + Kp <= tau_M` per joint, `gamma_i` the
-/// largest gravity torque of joint `i` over its range (one entry per joint).
-pub fn check_baseline(side: &'static str, g: &BaselineGains, tau_max: f64, max_gravity: &[f64]) -> SideConditions {
+/// The design rule of [34] for one side: `gamma_i + Kp <= tau_M,i` per joint, `gamma_i` the
+/// largest gravity torque of joint `i` over its range (one entry per joint, as `tau_max`).
+pub fn check_baseline(side: &'static str, g: &BaselineGains, tau_max: &[f64], max_gravity: &[f64]) -> SideConditions {
     let conditions = max_gravity
         .iter()
+        .zip(tau_max)
         .enumerate()
-        .map(|(i, &gamma)| {
+        .map(|(i, (&gamma, &tau_max))| {
             Condition::new(
                 format!("joint {}: gamma + Kp <= tau_M   [gamma = {gamma:.6}]", i + 1),
                 gamma + g.kp,
@@ -129,9 +135,11 @@ pub fn min_inertia_eigenvalue<const N: usize, R: Robot<N>>(robot: &R, task_mass:
         for (j, lim) in limits.iter().enumerate() {
             let s = rest % steps;
             rest /= steps;
-            q[j] = lim[0] + (lim[1] - lim[0]) * s as f64 / (steps - 1) as f64;
+            // A joint without limits (continuous) turns through one revolution.
+            let [lo, hi] = if lim[0].is_finite() && lim[1].is_finite() { *lim } else { [-PI, PI] };
+            q[j] = lo + (hi - lo) * s as f64 / (steps - 1) as f64;
         }
-        let (m, _) = robot.mass_and_partials(&q);
+        let m = robot.mass(&q);
         let j = robot.jacobian(&q);
         let a = m + j.transpose() * j * task_mass;
         best = best.min(min_symmetric_eigenvalue(&a));
@@ -174,21 +182,96 @@ pub fn min_symmetric_eigenvalue<const N: usize>(m: &Matrix<N>) -> f64 {
     (0..N).map(|i| a[(i, i)]).fold(f64::INFINITY, f64::min)
 }
 
+/// The largest `lambda_max(A^-1 diag(b))` over the grid of [`min_inertia_eigenvalue`], `A =
+/// M + m_task J^T J`: the eigenvalues of `B^(1/2) A^-1 B^(1/2)`, which has them too.
+pub fn max_damping_rate<const N: usize, R: Robot<N>>(
+    robot: &R,
+    task_mass: f64,
+    b: &[f64; N],
+    points_per_joint: usize,
+) -> f64 {
+    let limits = robot.joint_limits();
+    let steps = points_per_joint.max(2);
+    let total = steps.pow(N as u32);
+    let root = Vector::<N>::from_fn(|i, _| b[i].max(0.0).sqrt());
+    let mut worst = 0.0f64;
+    for idx in 0..total {
+        let mut rest = idx;
+        let mut q = Vector::<N>::zeros();
+        for (j, lim) in limits.iter().enumerate() {
+            let s = rest % steps;
+            rest /= steps;
+            let [lo, hi] = if lim[0].is_finite() && lim[1].is_finite() { *lim } else { [-PI, PI] };
+            q[j] = lo + (hi - lo) * s as f64 / (steps - 1) as f64;
+        }
+        let j = robot.jacobian(&q);
+        let a = robot.mass(&q) + j.transpose() * j * task_mass;
+        let Some(inv) = a.try_inverse() else { return f64::INFINITY };
+        let mut s = Matrix::<N>::from_fn(|r, c| root[r] * inv[(r, c)] * root[c]);
+        s = (s + s.transpose()) * 0.5;
+        worst = worst.max(-min_symmetric_eigenvalue(&(-s)));
+    }
+    worst
+}
+
+/// Points per joint of the inertia grid: 25 up to 3 joints, else the fewest with `points^N >= 25^3`.
+pub fn grid_points_per_joint(joints: usize) -> usize {
+    if joints <= 3 {
+        return 25;
+    }
+    let mut p = 2usize;
+    while p.pow(joints as u32) < 25usize.pow(3) {
+        p += 1;
+    }
+    p
+}
+
 /// The smallest eigenvalue of a side's joint-space inertia, and whether it includes the hand's
 /// `M_h J^T J` (for the report's wording).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InertiaBound {
     pub lambda_min: f64,
     pub with_hand: bool,
+    /// For a damping that differs between joints: the largest `lambda_max(A^-1 B)` over the
+    /// grid (`A` the inertia, `B = diag(b)`), the rate the discrete-damping condition needs; with
+    /// one damping on every joint it is `b / lambda_min` and this is `None`.
+    pub damping_rate: Option<f64>,
 }
 
 impl InertiaBound {
-    /// [`min_inertia_eigenvalue`] on a 25-point grid per joint.
+    /// [`min_inertia_eigenvalue`] on a 25-point grid per joint for up to 3 joints; beyond, the
+    /// fewest points per joint that still visit at least 25^3 postures (5 for 6 joints, 4 for 7).
     pub fn of<const N: usize, R: Robot<N>>(robot: &R, hand_mass: Option<f64>) -> InertiaBound {
         InertiaBound {
-            lambda_min: min_inertia_eigenvalue(robot, hand_mass.unwrap_or(0.0), 25),
+            lambda_min: min_inertia_eigenvalue(robot, hand_mass.unwrap_or(0.0), grid_points_per_joint(N)),
             with_hand: hand_mass.is_some_and(|m| m > 0.0),
+            damping_rate: None,
         }
+    }
+
+    /// This bound for a joint damping `b`: when `b` differs between joints, also the exact rate
+    /// `max over the grid of lambda_max(A^-1 diag(b))` (on an arm whose wrist is a thousand
+    /// times lighter than its shoulder, `max b / lambda_min` would ask the shoulder for the
+    /// wrist's damping).
+    pub fn for_damping<const N: usize, R: Robot<N>>(mut self, robot: &R, hand_mass: Option<f64>, b: &[f64; N]) -> Self {
+        if b.iter().any(|x| *x != b[0]) {
+            self.damping_rate = Some(max_damping_rate(robot, hand_mass.unwrap_or(0.0), b, grid_points_per_joint(N)));
+        }
+        self
+    }
+
+    /// The damping rate of `b`: [`InertiaBound::damping_rate`], else `max b / lambda_min`.
+    fn rate(&self, b: &[f64]) -> f64 {
+        self.damping_rate.unwrap_or_else(|| b.iter().copied().fold(0.0, f64::max) / self.lambda_min)
+    }
+
+    /// The damping rate's name in P+d's report: `B_m / lambda_min(..)`, or `lambda_max(..^-1 B_m)`.
+    fn rate_label(&self, side: &str) -> String {
+        if self.damping_rate.is_some() {
+            let a = if self.with_hand { format!("(M_{side} + M_h J^T J)") } else { format!("M_{side}") };
+            return format!("lambda_max({a}^-1 B_{side})");
+        }
+        format!("B_{side} / {}", self.label(side))
     }
 
     fn label(&self, side: &str) -> String {
@@ -338,9 +421,8 @@ pub fn check_pd<const N: usize>(
         spread = if d.is_nan() || spread.is_nan() { f64::NAN } else { spread.max(d) };
     }
     let ratio_equal = spread <= 1e-9;
-    let max_b = |b: &[f64; N]| b.iter().copied().fold(0.0, f64::max);
-    let discrete_m = dt * max_b(&master.b) / inertia_m.lambda_min;
-    let discrete_s = dt * max_b(&slave.b) / inertia_s.lambda_min;
+    let discrete_m = dt * inertia_m.rate(&master.b);
+    let discrete_s = dt * inertia_s.rate(&slave.b);
     let mut conditions = Vec::new();
     for (i, j) in joints.iter().enumerate() {
         let min_gain = j.k_m.min(j.k_s).min(j.b_m).min(j.b_s);
@@ -359,13 +441,13 @@ pub fn check_pd<const N: usize>(
         1e-9,
     ));
     conditions.push(Condition::new(
-        format!("master: dt B_m / {} < 2 (discrete damping)", inertia_m.label("m")),
+        format!("master: dt {} < 2 (discrete damping)", inertia_m.rate_label("m")),
         discrete_m,
         "<",
         2.0,
     ));
     conditions.push(Condition::new(
-        format!("slave: dt B_s / {} < 2 (discrete damping)", inertia_s.label("s")),
+        format!("slave: dt {} < 2 (discrete damping)", inertia_s.rate_label("s")),
         discrete_s,
         "<",
         2.0,
@@ -484,10 +566,10 @@ impl std::fmt::Display for PdReport {
         };
         writeln!(
             out,
-            "discrete: dt B_m / {} = {:.2}   dt B_s / {} = {:.2}  {worst}",
-            self.inertia_m.label("m"),
+            "discrete: dt {} = {:.2}   dt {} = {:.2}  {worst}",
+            self.inertia_m.rate_label("m"),
             self.discrete_m,
-            self.inertia_s.label("s"),
+            self.inertia_s.rate_label("s"),
             self.discrete_s
         )?;
         writeln!(out, "not covered: saturation P, payload gravity (ghat nominal), exogenous operator force")?;

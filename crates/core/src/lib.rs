@@ -11,6 +11,7 @@
 //! Guarantees: no I/O, no clock reads (time is always an argument), and no heap allocation inside
 //! [`side::Side::step`], [`plant::Plant::step`] or a controller's `command`/`update`.
 
+pub mod chain;
 pub mod controller;
 pub mod delay;
 pub mod exchange;
@@ -26,6 +27,7 @@ pub mod sensor;
 pub mod side;
 pub mod wave;
 
+pub use chain::{Chain, ChainJoint, Inertial, JointKind};
 pub use controller::{
     AnyController, BaselineController, BaselineGains, Command, Controller, PaperController, PaperGains,
 };

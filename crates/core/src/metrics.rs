@@ -43,19 +43,22 @@ pub struct TorqueStats {
     max_abs: Vec<f64>,
     saturated: u64,
     count: u64,
-    threshold: f64,
+    /// `0.95 tau_M` per joint.
+    threshold: Vec<f64>,
 }
 
 impl TorqueStats {
-    pub fn new(joints: usize, tau_max: f64) -> Self {
-        TorqueStats { max_abs: vec![0.0; joints], saturated: 0, count: 0, threshold: 0.95 * tau_max }
+    /// Statistics for joints whose actuators saturate at `tau_max` (one entry per joint).
+    pub fn new(tau_max: &[f64]) -> Self {
+        let threshold = tau_max.iter().map(|m| 0.95 * m).collect();
+        TorqueStats { max_abs: vec![0.0; tau_max.len()], saturated: 0, count: 0, threshold }
     }
 
     pub fn add(&mut self, tau: impl IntoIterator<Item = f64>) {
         let mut sat = false;
         for (i, v) in tau.into_iter().enumerate() {
             self.max_abs[i] = self.max_abs[i].max(v.abs());
-            sat |= v.abs() > self.threshold;
+            sat |= v.abs() > self.threshold[i];
         }
         self.saturated += sat as u64;
         self.count += 1;

@@ -41,12 +41,12 @@ impl<const N: usize> PdGains<N> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PdController<const N: usize, R> {
     pub gains: PdGains<N>,
-    pub tau_max: f64,
+    pub tau_max: Vector<N>,
     pub nominal: R,
 }
 
 impl<const N: usize, R: Robot<N>> PdController<N, R> {
-    pub fn new(gains: PdGains<N>, tau_max: f64, nominal: R) -> Self {
+    pub fn new(gains: PdGains<N>, tau_max: Vector<N>, nominal: R) -> Self {
         PdController { gains, tau_max, nominal }
     }
 
@@ -60,7 +60,7 @@ impl<const N: usize, R: Robot<N>> PdController<N, R> {
 
 impl<const N: usize, R: Robot<N>> Controller<N> for PdController<N, R> {
     fn command(&self, obs: &Observation<N>) -> Command<N> {
-        actuate(&self.desired_torque(obs), self.tau_max)
+        actuate(&self.desired_torque(obs), &self.tau_max)
     }
 
     fn update(&mut self, _obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {}

@@ -306,6 +306,11 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
     fn joint_effects(&self, q: &Vector<N>, qd: &Vector<N>) -> Vector<N> {
         let f = &self.config.friction;
         let mut out = Vector::<N>::from_fn(|i, _| -(f.viscous * qd[i] + f.coulomb * tanh_fast(f.slope * qd[i])));
+        if let Some((viscous, coulomb)) = self.robot.joint_friction() {
+            for i in 0..N {
+                out[i] -= viscous[i] * qd[i] + coulomb[i] * tanh_fast(f.slope * qd[i]);
+            }
+        }
         if let Some(stops) = &self.config.stops {
             for i in 0..N {
                 let [lo, hi] = stops.limits[i];

@@ -30,6 +30,10 @@ pub trait Robot<const N: usize> {
     fn name(&self) -> &'static str;
     /// `M(q)` and `dM/dq_k` for each `k`.
     fn mass_and_partials(&self, q: &Vector<N>) -> (Matrix<N>, [Matrix<N>; N]);
+    /// `M(q)` alone (models whose partials cost more than `M` override it).
+    fn mass(&self, q: &Vector<N>) -> Matrix<N> {
+        self.mass_and_partials(q).0
+    }
     /// Gravity torque `g(q) = dV/dq`.
     fn gravity(&self, q: &Vector<N>) -> Vector<N>;
     /// Gravity potential `V(q)` (J), with `dV/dq = g(q)`.
@@ -42,6 +46,14 @@ pub trait Robot<const N: usize> {
     fn jacobian_dot(&self, q: &Vector<N>, qd: &Vector<N>) -> Jacobian<N>;
     /// Hard-stop range `[lo, hi]` per joint (rad).
     fn joint_limits(&self) -> [[f64; 2]; N];
+
+    /// Joint friction the model itself carries, per joint: viscous (Nms/rad) and Coulomb (Nm)
+    /// coefficients (a URDF's `<dynamics damping friction>`). The plant adds it to the side's own
+    /// `friction`, the Coulomb part smoothed with that table's slope. `None` (the default) for a
+    /// model without any.
+    fn joint_friction(&self) -> Option<(Vector<N>, Vector<N>)> {
+        None
+    }
 
     /// All terms at once. Models override this to share trigonometry; the default is correct.
     fn terms(&self, q: &Vector<N>, qd: &Vector<N>) -> RigidBodyTerms<N> {

@@ -22,16 +22,16 @@ pub fn clip(x: f64, tau_max: f64) -> f64 {
     }
 }
 
-/// `P` applied per joint, followed by the actuator's hard clip.
+/// `P` applied per joint with that joint's `tau_M`, followed by the actuator's hard clip.
 #[inline]
-pub fn smooth_vec<const N: usize>(taubar: &Vector<N>, tau_max: f64) -> Vector<N> {
-    taubar.map(|x| clip(smooth(x, tau_max), tau_max))
+pub fn smooth_vec<const N: usize>(taubar: &Vector<N>, tau_max: &Vector<N>) -> Vector<N> {
+    taubar.zip_map(tau_max, |x, m| clip(smooth(x, m), m))
 }
 
-/// The hard clip per joint.
+/// The hard clip per joint, each at its own `tau_M`.
 #[inline]
-pub fn clip_vec<const N: usize>(tau: &Vector<N>, tau_max: f64) -> Vector<N> {
-    tau.map(|x| clip(x, tau_max))
+pub fn clip_vec<const N: usize>(tau: &Vector<N>, tau_max: &Vector<N>) -> Vector<N> {
+    tau.zip_map(tau_max, clip)
 }
 
 /// The mean-value point of (9): the `c in [0, |x|]` with `P(x) = tau_M exp(-c) x`,

@@ -145,7 +145,7 @@ pub struct WaveTick<const N: usize> {
 pub struct WaveController<const N: usize, R> {
     pub role: SideName,
     pub gains: WaveGains,
-    pub tau_max: f64,
+    pub tau_max: Vector<N>,
     pub nominal: R,
     link: WaveLink,
     reference: Option<Vector<N>>,
@@ -154,7 +154,7 @@ pub struct WaveController<const N: usize, R> {
 impl<const N: usize, R: Robot<N>> WaveController<N, R> {
     /// `incoming`: the profile of the direction this side *receives* (the master: slave-to-master
     /// `T_s`; the slave: `T_m`), used by [`DelayGain::Profile`].
-    pub fn new(role: SideName, gains: WaveGains, tau_max: f64, nominal: R, incoming: DelayProfile) -> Self {
+    pub fn new(role: SideName, gains: WaveGains, tau_max: Vector<N>, nominal: R, incoming: DelayProfile) -> Self {
         let link = WaveLink {
             mode: gains.delay_gain,
             f_max: gains.f_max,
@@ -221,7 +221,7 @@ impl<const N: usize, R: Robot<N>> Controller<N> for WaveController<N, R> {
                 x
             }
         });
-        Command { wave, ..actuate(&tick.tau_des, self.tau_max) }
+        Command { wave, ..actuate(&tick.tau_des, &self.tau_max) }
     }
 
     /// On the slave, moves the reference: `q_sd += dt (xd_sd + lambda (q_m^d - q_sd))`,

@@ -146,7 +146,7 @@ proptest! {
     #[test]
     fn paper_controller_matches_reference(ticks in prop::collection::vec(tick_strategy(3.0), 1..120), master in any::<bool>()) {
         let gains = if master { PaperGains::MASTER } else { PaperGains::SLAVE };
-        let mut c = PaperController::<3>::new(gains, TAU_M);
+        let mut c = PaperController::<3>::new(gains, teleop_core::Vector::repeat(TAU_M));
         let mut r = Reference::<3>::new(gains);
         for (k, tk) in ticks.iter().enumerate() {
             let before = c;
@@ -181,7 +181,7 @@ proptest! {
     /// torque stays within tau_M.
     #[test]
     fn estimates_stay_positive_with_large_velocities(ticks in prop::collection::vec(tick_strategy(40.0), 200..400)) {
-        let mut c = PaperController::<3>::new(PaperGains::SLAVE, TAU_M);
+        let mut c = PaperController::<3>::new(PaperGains::SLAVE, teleop_core::Vector::repeat(TAU_M));
         for (k, tk) in ticks.iter().enumerate() {
             let cmd = c.command(&tk.obs);
             prop_assert!(cmd.tau.iter().all(|t| t.abs() <= TAU_M), "tick {}: tau {:?}", k, cmd.tau);
@@ -210,7 +210,7 @@ impl Rng {
 #[test]
 fn estimates_stay_positive_over_a_long_run() {
     // 20 s of bursts: large velocities, then slow motion, then large again.
-    let mut c = PaperController::<3>::new(PaperGains::MASTER, TAU_M);
+    let mut c = PaperController::<3>::new(PaperGains::MASTER, teleop_core::Vector::repeat(TAU_M));
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let (mut wmin, mut wmax) = (f64::INFINITY, 0.0f64);
     for k in 0..10_000 {
@@ -239,7 +239,7 @@ fn controller_survives_a_long_exact_rest() {
     // stay > 0" and Remark 3.1 proves w(t) > 0 for all t. Hold qd = 0 for 30 s (15 000 ticks) with
     // a constant position error and check that the estimates stay positive and the filter and
     // torque stay finite (a NaN filter would make the actuator output 0 forever).
-    let mut c = PaperController::<3>::new(PaperGains::MASTER, TAU_M);
+    let mut c = PaperController::<3>::new(PaperGains::MASTER, teleop_core::Vector::repeat(TAU_M));
     let z = Vector::<3>::zeros();
     let obs = Observation { t: 0.0, q: Vector::<3>::new(0.01, -0.02, 0.03), qd: z, remote_q: z, remote_qd: z };
     for k in 0..15_000 {
@@ -262,7 +262,7 @@ fn controller_survives_a_long_exact_rest() {
 
 #[test]
 fn reset_restores_initial_state() {
-    let mut c = PaperController::<3>::new(PaperGains::MASTER, TAU_M);
+    let mut c = PaperController::<3>::new(PaperGains::MASTER, teleop_core::Vector::repeat(TAU_M));
     let fresh = c;
     let mut rng = Rng(42);
     for _ in 0..50 {
@@ -280,7 +280,7 @@ fn reset_restores_initial_state() {
 #[test]
 fn baseline_controller_law() {
     let robot = Phantom::default();
-    let b = BaselineController::<3, Phantom>::new(BaselineGains::DEFAULT, TAU_M, robot);
+    let b = BaselineController::<3, Phantom>::new(BaselineGains::DEFAULT, teleop_core::Vector::repeat(TAU_M), robot);
     let mut rng = Rng(7);
     let mut clipped = 0;
     for _ in 0..500 {
@@ -310,7 +310,7 @@ fn baseline_controller_law() {
 #[test]
 fn actuator_stage_of_a_physical_torque() {
     let tau_des = Vector::<3>::new(0.01, -6.0, 0.0);
-    let cmd = actuate(&tau_des, TAU_M);
+    let cmd = actuate(&tau_des, &teleop_core::Vector::repeat(TAU_M));
     for i in 0..3 {
         assert_eq!(cmd.taubar[i], tau_des[i] / TAU_M);
         assert_eq!(cmd.tau[i], smooth(tau_des[i] / TAU_M, TAU_M));
@@ -334,7 +334,7 @@ fn side_tick_follows_the_order_of_operations() {
         substeps: 4,
     };
     let s0 = PlantState::at_rest(Vector::<3>::new(0.1, 0.1, -0.1));
-    let ctrl = PaperController::<3>::new(PaperGains::SLAVE, TAU_M);
+    let ctrl = PaperController::<3>::new(PaperGains::SLAVE, teleop_core::Vector::repeat(TAU_M));
     let mut side = Side::new(Plant::new(robot, cfg, s0), AnyController::Paper(ctrl), DT);
     let mut plant = Plant::new(robot, cfg, s0);
     let mut c = ctrl;
@@ -430,13 +430,13 @@ fn paper_gain_check_failures() {
 fn baseline_design_rule() {
     let gamma = Phantom::default().max_gravity_torque();
     let SideConditions { conditions: ok, .. } =
-        check_baseline("slave", &BaselineGains::DEFAULT, TAU_M, gamma.as_slice());
+        check_baseline("slave", &BaselineGains::DEFAULT, &[TAU_M; 3], gamma.as_slice());
     assert_eq!(ok.len(), 3);
     assert!(ok.iter().all(|c| c.holds), "Kp = 0.12 must pass: {ok:?}");
     let worst = ok.iter().map(|c| c.lhs).fold(0.0, f64::max);
     assert!((worst - (0.073755 + 0.12)).abs() < 1e-5, "largest gamma + Kp = {worst}");
     let g = BaselineGains { kp: 0.13, ..BaselineGains::DEFAULT };
-    let SideConditions { conditions: bad, .. } = check_baseline("slave", &g, TAU_M, gamma.as_slice());
+    let SideConditions { conditions: bad, .. } = check_baseline("slave", &g, &[TAU_M; 3], gamma.as_slice());
     assert!(!bad.iter().all(|c| c.holds), "Kp = 0.13 must fail: {bad:?}");
     assert!(bad[0].holds && bad[1].holds && !bad[2].holds, "only joint 3 (gamma 0.0738) breaks: {bad:?}");
 }

@@ -3,6 +3,7 @@
 
 mod common;
 
+mod chain;
 mod controller;
 mod delay;
 mod pd;

@@ -11,7 +11,7 @@ use teleop_core::saturation::{clip, smooth};
 use teleop_core::{AnyController, DelayProfile, PdController, PdGains, Phantom, Robot};
 
 fn pd(gains: PdGains<3>, robot: Phantom) -> AnyController<3, Phantom> {
-    AnyController::Pd(PdController::new(gains, TAU_M, robot))
+    AnyController::Pd(PdController::new(gains, teleop_core::Vector::repeat(TAU_M), robot))
 }
 
 /// The Lyapunov-Krasovskii function's delay-free part of docs/CONTROLLERS.md 1.2:
@@ -90,7 +90,7 @@ fn pd_constant_delay_converges() {
     assert!(err < 1e-3 && vel < 1e-3, "after 30 s: |e| = {err:e}, |qd| = {vel:e}");
 }
 
-const INERTIA: InertiaBound = InertiaBound { lambda_min: 1.0e-3, with_hand: false };
+const INERTIA: InertiaBound = InertiaBound { lambda_min: 1.0e-3, with_hand: false, damping_rate: None };
 
 /// docs/CONTROLLERS.md 1.6 test 3, the boundary of (PD-2).
 #[test]
@@ -144,7 +144,7 @@ proptest! {
     ) {
         let gains = PdGains::<3>::uniform(k, b);
         for (robot, scale) in [(Phantom::default(), 1.0), (phantom_with_gravity(0.0), 0.0)] {
-            let c = PdController::new(gains, TAU_M, robot);
+            let c = PdController::new(gains, teleop_core::Vector::repeat(TAU_M), robot);
             // scale 0: gravity-free and small errors, so that many torques are below 0.01 Nm.
             let (q, e, qd) = if scale == 1.0 {
                 (Vector::<3>::from(q), Vector::<3>::from(e), Vector::<3>::from(qd))
@@ -235,4 +235,24 @@ fn pd_report_defaults() {
     let r2 = check_pd(&m, &PdGains::SLAVE, &DelayProfile::PAPER_MASTER, &DelayProfile::PAPER_SLAVE, DT, im, is);
     assert!(!r2.ratio_equal && !r2.proven());
     eprintln!("{r2}");
+}
+
+/// The discrete-damping rate with a damping per joint: `lambda_max(M^-1 B)` over the grid. With
+/// one damping it is `b / lambda_min(M)`; with less damping on some joints it lies between the
+/// smallest and the largest damping over `lambda_min(M)`.
+#[test]
+fn the_damping_rate_per_joint_is_the_largest_generalized_eigenvalue() {
+    use teleop_core::gains::{grid_points_per_joint, max_damping_rate, min_inertia_eigenvalue};
+    let robot = Phantom::default();
+    let points = grid_points_per_joint(3);
+    let lambda = min_inertia_eigenvalue(&robot, 0.0, points);
+    let uniform = max_damping_rate(&robot, 0.0, &[0.5; 3], points);
+    assert!(((uniform - 0.5 / lambda) / uniform).abs() < 1e-9, "{uniform} vs {}", 0.5 / lambda);
+    let mixed = max_damping_rate(&robot, 0.0, &[0.5, 0.1, 0.1], points);
+    assert!(
+        mixed < 0.5 / lambda * (1.0 - 1e-3) && mixed > 0.1 / lambda,
+        "{mixed}: not inside ({}, {})",
+        0.1 / lambda,
+        0.5 / lambda
+    );
 }

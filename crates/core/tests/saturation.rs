@@ -39,9 +39,9 @@ fn clip_properties() {
     assert_eq!(clip(-0.1999, TAU_M), -0.1999);
     assert_eq!(clip(0.2000001, TAU_M), TAU_M);
     let v = Vector::<3>::new(f64::NAN, 5.0, -0.05);
-    let c = clip_vec(&v, TAU_M);
+    let c = clip_vec(&v, &Vector::repeat(TAU_M));
     assert_eq!(c, Vector::<3>::new(0.0, TAU_M, -0.05));
-    let s = smooth_vec(&Vector::<3>::new(f64::NAN, 1e6, -0.3), TAU_M);
+    let s = smooth_vec(&Vector::<3>::new(f64::NAN, 1e6, -0.3), &Vector::repeat(TAU_M));
     assert_eq!(s[0], 0.0, "a NaN generalized torque must give 0 torque, got {}", s[0]);
     assert_eq!(s[1], TAU_M);
     assert!((s[2] - smooth(-0.3, TAU_M)).abs() == 0.0);
@@ -132,7 +132,7 @@ proptest! {
     #[test]
     fn smooth_vec_is_clipped_smooth(a in -100.0f64..100.0, b in -1.0f64..1.0, c in -1e-3f64..1e-3) {
         let v = Vector::<3>::new(a, b, c);
-        let s = smooth_vec(&v, TAU_M);
+        let s = smooth_vec(&v, &Vector::repeat(TAU_M));
         for i in 0..3 {
             prop_assert_eq!(s[i], smooth(v[i], TAU_M));
             prop_assert!(s[i].abs() <= TAU_M);

@@ -200,7 +200,8 @@ use teleop_core::{AnyController, JointSample, PaperController, PaperGains, Phant
 
 /// The master of `comparison-nopayload` driven for 2 s, with or without a coarse encoder.
 fn run_master(sensor: Option<SensorConfig<3>>) -> Vec<(teleop_core::TickRecord<3>, JointSample<3>)> {
-    let ctrl = AnyController::Paper(PaperController::new(PaperGains::MASTER, common::TAU_M));
+    let ctrl =
+        AnyController::Paper(PaperController::new(PaperGains::MASTER, teleop_core::Vector::repeat(common::TAU_M)));
     let mut side = common::side(Phantom::default(), common::comparison_master_config(), Vector::<3>::zeros(), ctrl);
     if let Some(cfg) = sensor {
         side = side.with_sensor(cfg);

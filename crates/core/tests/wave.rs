@@ -19,7 +19,7 @@ use teleop_core::{
 type V3 = Vector<3>;
 
 fn wave(role: SideName, gains: WaveGains, robot: Phantom, incoming: &DelayProfile) -> AnyController<3, Phantom> {
-    AnyController::Wave(WaveController::new(role, gains, TAU_M, robot, incoming.clone()))
+    AnyController::Wave(WaveController::new(role, gains, teleop_core::Vector::repeat(TAU_M), robot, incoming.clone()))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -106,7 +106,7 @@ proptest! {
         let gains = WaveGains { b, k_l, b_l, guard: false, delay_gain: DelayGain::Off, ..WaveGains::DEFAULT };
         let obs = Observation { t: 0.3, q, qd, remote_q: q + offset, remote_qd: w };
         for role in SideName::BOTH {
-            let c = WaveController::new(role, gains, TAU_M, Phantom::default(), DelayProfile::ZERO);
+            let c = WaveController::new(role, gains, teleop_core::Vector::repeat(TAU_M), Phantom::default(), DelayProfile::ZERO);
             let tk = c.evaluate(&obs);
             let sign = if role == SideName::Master { -1.0 } else { 1.0 };
             let (p, e) = (tk.effort.dot(&tk.flow), sign * 0.5 * (tk.incoming.norm_squared() - tk.outgoing.norm_squared()));
@@ -316,8 +316,10 @@ fn wave_static_force_reflection() {
 
     // (b) the controllers: the slave is displaced by -delta after its first tick, then held.
     let robot = Phantom::default();
-    let mut master = Port::new(WaveController::new(SideName::Master, g, TAU_M, robot, ds.clone()));
-    let mut slave = Port::new(WaveController::new(SideName::Slave, g, TAU_M, robot, dm.clone()));
+    let mut master =
+        Port::new(WaveController::new(SideName::Master, g, teleop_core::Vector::repeat(TAU_M), robot, ds.clone()));
+    let mut slave =
+        Port::new(WaveController::new(SideName::Slave, g, teleop_core::Vector::repeat(TAU_M), robot, dm.clone()));
     let (q_m, q_s0) = (V3::new(0.0, 0.2, 0.3), V3::new(0.1, 0.3, 0.2));
     let mut to_slave = DelayLine::with_capacity(DelayLine::<(u64, V3, V3)>::capacity_for(&dm, DT), (0, zero, zero));
     let mut to_master = DelayLine::with_capacity(DelayLine::<(u64, V3, V3)>::capacity_for(&ds, DT), (0, zero, zero));
@@ -611,7 +613,13 @@ fn wave_estimated_gain_tracks_profile() {
 #[test]
 fn wave_command_pure_credit_once_and_reset() {
     let robot = Phantom::default();
-    let c = WaveController::new(SideName::Slave, WaveGains::DEFAULT, TAU_M, robot, DelayProfile::PAPER_MASTER);
+    let c = WaveController::new(
+        SideName::Slave,
+        WaveGains::DEFAULT,
+        teleop_core::Vector::repeat(TAU_M),
+        robot,
+        DelayProfile::PAPER_MASTER,
+    );
     assert!(matches!(c.exchange(), Exchange::Wave(_)));
     let mut p = Port::new(c);
     let w = V3::new(0.1, -0.2, 0.05);
@@ -644,7 +652,11 @@ fn wave_command_pure_credit_once_and_reset() {
     assert_eq!(p.ch.energy(), e, "the channel accounts survive a reset");
     assert_eq!(p.ch.receiver().last_credited(), Some(5));
     // State controllers: no wave, and a side built with one has no wave channel.
-    let pd = AnyController::Pd(teleop_core::PdController::new(teleop_core::PdGains::SLAVE, TAU_M, robot));
+    let pd = AnyController::Pd(teleop_core::PdController::new(
+        teleop_core::PdGains::SLAVE,
+        teleop_core::Vector::repeat(TAU_M),
+        robot,
+    ));
     assert_eq!(pd.exchange(), Exchange::State);
     assert_eq!(pd.command(&obs).wave, V3::zeros());
     let side = side(robot, PlantConfig { ..bare_config(NO_FRICTION, false) }, V3::zeros(), pd);
@@ -695,7 +707,7 @@ fn wave_report_defaults() {
 // No allocation in a tick (ARCHITECTURE.md): counted per thread by this binary's allocator
 // ---------------------------------------------------------------------------------------------
 
-mod counting {
+pub(super) mod counting {
     use std::alloc::{GlobalAlloc, Layout, System};
     use std::cell::Cell;
 
@@ -756,7 +768,7 @@ fn ticks_allocate_nothing() {
             ds,
         ));
     }
-    let pd = |g| AnyController::Pd(teleop_core::PdController::new(g, TAU_M, robot));
+    let pd = |g| AnyController::Pd(teleop_core::PdController::new(g, teleop_core::Vector::repeat(TAU_M), robot));
     loops.push(Loop::new(
         side(robot, comparison_master_config(), V3::zeros(), pd(teleop_core::PdGains::MASTER)),
         side(robot, bare_config(MODEL_FRICTION, true), V3::new(0.1, 0.1, -0.1), pd(teleop_core::PdGains::SLAVE)),

@@ -33,7 +33,8 @@ pub struct PlainPd<const N: usize, R> {
     pub k: f64,
     /// Damping `D` on the velocity difference (Nm s/rad).
     pub d: f64,
-    pub tau_max: f64,
+    /// `tau_M` per joint (Nm).
+    pub tau_max: Vector<N>,
     /// Gives `ghat(q)` (blind to any payload).
     pub nominal: R,
     /// `1/2 K |e|^2` at the last update (J), for the recorded column.
@@ -41,7 +42,7 @@ pub struct PlainPd<const N: usize, R> {
 }
 
 impl<const N: usize, R: Robot<N>> PlainPd<N, R> {
-    pub fn new(k: f64, d: f64, tau_max: f64, nominal: R) -> Self {
+    pub fn new(k: f64, d: f64, tau_max: Vector<N>, nominal: R) -> Self {
         PlainPd { k, d, tau_max, nominal, spring: 0.0 }
     }
 }
@@ -49,7 +50,7 @@ impl<const N: usize, R: Robot<N>> PlainPd<N, R> {
 impl<const N: usize, R: Robot<N>> Controller<N> for PlainPd<N, R> {
     fn command(&self, obs: &Observation<N>) -> Command<N> {
         let tau_des = self.nominal.gravity(&obs.q) - obs.error() * self.k - obs.velocity_error() * self.d;
-        actuate(&tau_des, self.tau_max)
+        actuate(&tau_des, &self.tau_max)
     }
 
     fn update(&mut self, obs: &Observation<N>, _qdd: &Vector<N>, _dt: f64) {

@@ -19,9 +19,9 @@ use std::net::UdpSocket;
 use std::path::Path;
 use std::sync::{Arc, Barrier};
 
-use teleop_core::{Phantom, SideName};
+use teleop_core::SideName;
 use teleop_rt::TickSlot;
-use teleop_scenario::{Scenario, Setup};
+use teleop_scenario::{RobotKind, Scenario, Sides, WithRobot};
 use teleop_wire::{encode, encode_authenticated, Key, Kind, StateMessage, MAX_DATAGRAM};
 
 use crate::link::{HeardSlot, Receiver};
@@ -102,16 +102,19 @@ fn counts_only_the_armed_thread() {
 const PERIOD_NS: u64 = 2_000_000;
 const MASTER_SESSION: u64 = 7;
 
-/// A slave datagram of tick `k` (session 99, echoing the master): a state, or a small wave.
-fn slave_datagram(kind: Kind, k: u64, key: Option<&Key>, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
+/// A slave datagram of tick `k` for `N` joints (session 99, echoing the master): a state, or a
+/// small wave.
+fn slave_datagram<const N: usize>(kind: Kind, k: u64, key: Option<&Key>, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
     let t = k as f64 * PERIOD_NS as f64 * 1e-9;
-    let second = if kind == Kind::SlaveWave { [0.05 * t.cos(), 0.02, 0.0] } else { [0.0; 3] };
-    let msg = StateMessage::new(kind, 99, k, k * PERIOD_NS, &[0.1 * t.sin(), 0.1, -0.1], &second)
+    let three = |a: f64, b: f64, c: f64| -> [f64; N] { std::array::from_fn(|j| [a, b, c][j % 3]) };
+    let second = if kind == Kind::SlaveWave { three(0.05 * t.cos(), 0.02, 0.0) } else { [0.0; N] };
+    let msg = StateMessage::new(kind, 99, k, k * PERIOD_NS, &three(0.1 * t.sin(), 0.1, -0.1), &second)
         .expect("valid")
         .echoing(MASTER_SESSION, 0);
     let msg = if kind == Kind::SlaveWave {
         let e = 0.5 * 0.05f64.powi(2) * (k + 1) as f64 * PERIOD_NS as f64 * 1e-9;
-        msg.with_energy(&[e, 0.0, 0.0]).expect("3 joints")
+        let energy: [f64; N] = std::array::from_fn(|j| if j % 3 == 0 { e } else { 0.0 });
+        msg.with_energy(&energy).expect("N joints")
     } else {
         msg
     };
@@ -129,7 +132,27 @@ fn slave_datagram(kind: Kind, k: u64, key: Option<&Key>, buf: &mut [u8; MAX_DATA
 fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{scenario}.toml"));
     let s = Scenario::load(&path).expect("loads");
-    let Setup::Phantom(sides) = &s.setup else { panic!("a PHANToM scenario") };
+    struct Run<'a> {
+        scenario: &'a str,
+        controller: &'a str,
+        kind: Kind,
+    }
+    impl WithRobot for Run<'_> {
+        type Output = ();
+        fn with<const N: usize, R: RobotKind<N>>(self, s: &Scenario, sides: &Sides<N, R>) {
+            ticks_allocate_nothing_with(s, sides, self.scenario, self.controller, self.kind);
+        }
+    }
+    s.dispatch(Run { scenario, controller, kind });
+}
+
+fn ticks_allocate_nothing_with<const N: usize, R: RobotKind<N>>(
+    s: &Scenario,
+    sides: &Sides<N, R>,
+    scenario: &str,
+    controller: &str,
+    kind: Kind,
+) {
     let key = Key::new([5; 32]);
     let node_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
     let peer = UdpSocket::bind("127.0.0.1:0").expect("bind peer");
@@ -141,8 +164,7 @@ fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
         accept_from: None,
         key: Some(key.clone()),
     };
-    let (core, endpoint) =
-        NodeCore::<3, Phantom>::new(&s, sides, s.require_controller(controller).expect("has it"), config);
+    let (core, endpoint) = NodeCore::<N, R>::new(s, sides, s.require_controller(controller).expect("has it"), config);
     let dir = tempfile::tempdir().expect("temp dir");
     let header = core.columns().header();
     let (rows, writer) = teleop_record::rows::spawn(&dir.path().join("samples.csv"), header, 1 << 14).expect("writer");
@@ -156,19 +178,19 @@ fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
     let mut buf = [0u8; MAX_DATAGRAM];
     let (mut counted, mut allocations) = (0u64, 0u64);
     for k in 0..6000u64 {
-        let n = slave_datagram(kind, k, Some(&key), &mut buf);
+        let n = slave_datagram::<N>(kind, k, Some(&key), &mut buf);
         peer.send_to(&buf[..n], node_addr).expect("send");
         if k % 7 == 0 {
             peer.send_to(b"not a datagram of ours", node_addr).expect("send");
-            let n = slave_datagram(kind, k, None, &mut buf);
+            let n = slave_datagram::<N>(kind, k, None, &mut buf);
             peer.send_to(&buf[..n], node_addr).expect("send");
-            let n = slave_datagram(other, k, Some(&key), &mut buf);
+            let n = slave_datagram::<N>(other, k, Some(&key), &mut buf);
             peer.send_to(&buf[..n], node_addr).expect("send");
         }
         let skipped = u64::from(k % 1000 == 999);
         let slot = TickSlot { index: k, deadline_ns: k * PERIOD_NS, lateness_ns: 1_000, skipped };
         let now = k * PERIOD_NS + 1_000;
-        let receive = |receiver: &mut Receiver<3>| while receiver.receive_one(|| now) {};
+        let receive = |receiver: &mut Receiver<N>| while receiver.receive_one(|| now) {};
         if k >= 500 {
             let ((), n) = counting(|| {
                 receive(&mut receiver);
@@ -198,6 +220,12 @@ fn ticks_allocate_nothing(scenario: &str, controller: &str, kind: Kind) {
 #[test]
 fn a_node_tick_allocates_nothing() {
     ticks_allocate_nothing("comparison", "paper", Kind::SlaveState);
+}
+
+/// A 7-joint node: two Panda arms from their URDF (the generic chain dynamics in the plant).
+#[test]
+fn a_seven_joint_node_tick_allocates_nothing() {
+    ticks_allocate_nothing("panda-comparison", "paper", Kind::SlaveState);
 }
 
 /// With the sensor model on (quantization, filters and seeded noise, docs/MODEL.md section 1.6).

@@ -160,7 +160,7 @@ pub struct NodeCore<const N: usize, R> {
     dt: f64,
     half_tick: u64,
     safe_damping: f64,
-    tau_max: f64,
+    tau_max: Vector<N>,
     last_tau: Vector<N>,
     /// One entry per executed tick (its count is the tick count).
     lateness: Histogram,
@@ -217,12 +217,12 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             dt: s.period_s(),
             half_tick: s.ticks() / 2,
             safe_damping: s.link.safe_damping_nms_per_rad,
-            tau_max: s.tau_max_nm,
+            tau_max: s.tau_max_vector(),
             last_tau: Vector::<N>::zeros(),
             lateness: Histogram::new(),
             overruns: 0,
             errors: Accumulator::new(N),
-            torques: TorqueStats::new(N, s.tau_max_nm),
+            torques: TorqueStats::new(&s.tau_max_per_joint_nm),
             first_sample_logged: false,
             failed: false,
             own_implausible: None,
@@ -325,7 +325,7 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         if let Some(c) = change {
             out.events.push(Event::Link(c));
         }
-        let safe = || actuate(&(-own.qd * self.safe_damping), self.tau_max);
+        let safe = || actuate(&(-own.qd * self.safe_damping), &self.tau_max);
         let drive = match action {
             Action::Control => Drive::Control,
             Action::Safe => Drive::Safe(safe()),

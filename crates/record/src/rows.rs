@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 
-/// Most columns a row can hold.
-pub const MAX_COLUMNS: usize = 64;
+/// Most columns a row can hold: a 7-joint simulation has 78, a 7-joint wave node fewer.
+/// [`crate::Columns`] refuses to declare more, so no value is ever dropped from a row.
+pub const MAX_COLUMNS: usize = 128;
 
 /// One row of `samples.csv`, stack-allocated.
 #[derive(Debug, Clone, Copy)]

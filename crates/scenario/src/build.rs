@@ -25,7 +25,31 @@ impl Scenario {
         match &self.setup {
             Setup::Phantom(sides) => v.with(self, sides),
             Setup::Planar(sides) => v.with(self, sides),
+            Setup::Chain2(sides) => v.with(self, sides),
+            Setup::Chain3(sides) => v.with(self, sides),
+            Setup::Chain6(sides) => v.with(self, sides),
+            Setup::Chain7(sides) => v.with(self, sides),
         }
+    }
+
+    /// One actuator limit `tau_M` (Nm) for every joint.
+    pub fn set_tau_max_nm(&mut self, tau_max_nm: f64) {
+        self.tau_max_nm = tau_max_nm;
+        self.tau_max_per_joint_nm.iter_mut().for_each(|t| *t = tau_max_nm);
+    }
+
+    /// `tau_M` per joint as a joint-space vector (`N` must be the robot's joint count).
+    ///
+    /// # Panics
+    /// If `N` is not the robot's joint count (a programming error).
+    pub fn tau_max_vector<const N: usize>(&self) -> teleop_core::Vector<N> {
+        assert_eq!(
+            self.tau_max_per_joint_nm.len(),
+            N,
+            "tau_max_vector::<{N}> of a {}-joint robot",
+            self.tau_max_per_joint_nm.len()
+        );
+        teleop_core::Vector::<N>::from_column_slice(&self.tau_max_per_joint_nm)
     }
 
     /// The robot's joint count.

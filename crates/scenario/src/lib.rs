@@ -13,6 +13,7 @@ mod delay;
 mod raw;
 pub mod registry;
 mod sensor;
+pub mod urdf;
 mod validate;
 
 pub use build::WithRobot;

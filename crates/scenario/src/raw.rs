@@ -48,7 +48,46 @@ pub struct RawScenario {
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawSaturation {
-    pub tau_max_nm: f64,
+    pub tau_max_nm: OneOrPerJoint,
+}
+
+/// One number for every joint, or one per joint (`tau_max_nm`, `armature_kg_m2`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum OneOrPerJoint {
+    All(f64),
+    PerJoint(Vec<f64>),
+}
+
+impl<'de> Deserialize<'de> for OneOrPerJoint {
+    /// By hand, so that a wrong type says what is expected (an untagged enum only says that no
+    /// variant matched).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = OneOrPerJoint;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a number (every joint) or a list of numbers (one per joint)")
+            }
+            fn visit_f64<E: serde::de::Error>(self, x: f64) -> Result<OneOrPerJoint, E> {
+                Ok(OneOrPerJoint::All(x))
+            }
+            fn visit_i64<E: serde::de::Error>(self, x: i64) -> Result<OneOrPerJoint, E> {
+                Ok(OneOrPerJoint::All(x as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, x: u64) -> Result<OneOrPerJoint, E> {
+                Ok(OneOrPerJoint::All(x as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<OneOrPerJoint, A::Error> {
+                let mut v = Vec::new();
+                while let Some(x) = seq.next_element::<f64>()? {
+                    v.push(x);
+                }
+                Ok(OneOrPerJoint::PerJoint(v))
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// The robot model both sides use, as `robot.model` names it.
@@ -60,6 +99,9 @@ pub enum RobotModel {
     /// A planar two-link arm, 2 joints.
     #[serde(rename = "planar-2link")]
     Planar,
+    /// A serial chain from a URDF file (`robot.urdf`), 1 to 7 joints.
+    #[serde(rename = "urdf")]
+    Urdf,
 }
 
 impl RobotModel {
@@ -68,14 +110,7 @@ impl RobotModel {
         match self {
             RobotModel::Phantom => "phantom-1.5a",
             RobotModel::Planar => "planar-2link",
-        }
-    }
-
-    /// The model's joint count (the `N` of its [`crate::Sides`]).
-    pub fn joints(self) -> usize {
-        match self {
-            RobotModel::Phantom => 3,
-            RobotModel::Planar => 2,
+            RobotModel::Urdf => "urdf",
         }
     }
 }
@@ -93,6 +128,7 @@ impl fmt::Display for RobotModel {
 pub enum RawRobot {
     Phantom(RawPhantom),
     Planar(RawPlanar),
+    Urdf(RawUrdf),
 }
 
 impl RawRobot {
@@ -100,15 +136,54 @@ impl RawRobot {
         match self {
             RawRobot::Phantom(_) => RobotModel::Phantom,
             RawRobot::Planar(_) => RobotModel::Planar,
+            RawRobot::Urdf(_) => RobotModel::Urdf,
         }
     }
+}
+
+/// `[robot]` with `urdf`: the chain from `base_link` to `tip_link` of a URDF file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct RawUrdf {
+    /// The file, relative to the scenario file.
+    pub urdf: String,
+    /// Default: the URDF's root link.
+    pub base_link: Option<String>,
+    /// Default: the one leaf link below the base.
+    pub tip_link: Option<String>,
+    /// Gravity along the base frame's `-z` (m/s^2); default 9.81.
+    pub gravity_m_s2: Option<f64>,
+    /// The arm compensates its own gravity (as the Panda's and the UR e-Series' torque
+    /// interfaces do): the plant and the controllers' nominal model see an arm without gravity;
+    /// the payload still feels it. Default false.
+    pub gravity_compensated: Option<bool>,
+    /// The posture at which the task frame's origin is the tip (rad or m, one per joint);
+    /// default zeros.
+    pub home_q_rad: Option<Vec<f64>>,
+    /// Reflected rotor inertia per joint (kg m^2), which URDF cannot express; default 0.
+    pub armature_kg_m2: Option<OneOrPerJoint>,
 }
 
 /// `[robot]` as written.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RobotTable {
-    model: RobotModel,
+    /// Required unless `urdf` is given (then it may only be "urdf").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model: Option<RobotModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    urdf: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    base_link: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    tip_link: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gravity_m_s2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gravity_compensated: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    home_q_rad: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    armature_kg_m2: Option<OneOrPerJoint>,
     #[serde(default, rename = "phantom-1.5a")]
     phantom: Option<RawPhantom>,
     #[serde(default, rename = "planar-2link")]
@@ -118,6 +193,15 @@ struct RobotTable {
 /// Why a `[robot]`, delay or input table does not match its model or kind.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum TableError {
+    /// Neither `robot.model` nor `robot.urdf`.
+    #[error("give robot.model (\"phantom-1.5a\" or \"planar-2link\") or robot.urdf (a URDF file)")]
+    NoRobot,
+    /// Both a built-in model and a URDF file.
+    #[error("robot.model = \"{model}\" and robot.urdf are both given: choose one")]
+    ModelAndUrdf { model: RobotModel },
+    /// A URDF field with a built-in model.
+    #[error("field `robot.{field}` is only for a robot from robot.urdf (robot.model is \"{model}\")")]
+    UrdfOnly { field: &'static str, model: RobotModel },
     /// The parameter table of the chosen model is missing.
     #[error("missing the parameter table `robot.\"{model}\"` of the chosen model")]
     MissingModelTable { model: RobotModel },
@@ -136,23 +220,77 @@ impl TryFrom<RobotTable> for RawRobot {
     type Error = TableError;
 
     fn try_from(t: RobotTable) -> Result<RawRobot, TableError> {
-        let other = |given| Err(TableError::OtherModelTable { given, model: t.model });
-        let missing = TableError::MissingModelTable { model: t.model };
-        match t.model {
+        let urdf_fields = [
+            ("base_link", t.base_link.is_some()),
+            ("tip_link", t.tip_link.is_some()),
+            ("gravity_m_s2", t.gravity_m_s2.is_some()),
+            ("gravity_compensated", t.gravity_compensated.is_some()),
+            ("home_q_rad", t.home_q_rad.is_some()),
+            ("armature_kg_m2", t.armature_kg_m2.is_some()),
+        ];
+        let model = match (t.model, &t.urdf) {
+            (None, None) => return Err(TableError::NoRobot),
+            (None | Some(RobotModel::Urdf), Some(_)) => RobotModel::Urdf,
+            (Some(RobotModel::Urdf), None) => return Err(TableError::NoRobot),
+            (Some(m), Some(_)) => return Err(TableError::ModelAndUrdf { model: m }),
+            (Some(m), None) => m,
+        };
+        if model != RobotModel::Urdf {
+            if let Some((field, _)) = urdf_fields.iter().find(|(_, given)| *given) {
+                return Err(TableError::UrdfOnly { field, model });
+            }
+        }
+        let other = |given| Err(TableError::OtherModelTable { given, model });
+        let missing = TableError::MissingModelTable { model };
+        match model {
+            RobotModel::Urdf if t.phantom.is_some() => other(RobotModel::Phantom),
+            RobotModel::Urdf if t.planar.is_some() => other(RobotModel::Planar),
             RobotModel::Phantom if t.planar.is_some() => other(RobotModel::Planar),
             RobotModel::Planar if t.phantom.is_some() => other(RobotModel::Phantom),
             RobotModel::Phantom => t.phantom.map(RawRobot::Phantom).ok_or(missing),
             RobotModel::Planar => t.planar.map(RawRobot::Planar).ok_or(missing),
+            RobotModel::Urdf => Ok(RawRobot::Urdf(RawUrdf {
+                urdf: t.urdf.unwrap_or_default(),
+                base_link: t.base_link,
+                tip_link: t.tip_link,
+                gravity_m_s2: t.gravity_m_s2,
+                gravity_compensated: t.gravity_compensated,
+                home_q_rad: t.home_q_rad,
+                armature_kg_m2: t.armature_kg_m2,
+            })),
         }
     }
 }
 
 impl From<RawRobot> for RobotTable {
     fn from(r: RawRobot) -> RobotTable {
-        let model = r.model();
+        let model = Some(r.model());
+        let none = RobotTable {
+            model,
+            urdf: None,
+            base_link: None,
+            tip_link: None,
+            gravity_m_s2: None,
+            gravity_compensated: None,
+            home_q_rad: None,
+            armature_kg_m2: None,
+            phantom: None,
+            planar: None,
+        };
         match r {
-            RawRobot::Phantom(p) => RobotTable { model, phantom: Some(p), planar: None },
-            RawRobot::Planar(p) => RobotTable { model, phantom: None, planar: Some(p) },
+            RawRobot::Phantom(p) => RobotTable { phantom: Some(p), ..none },
+            RawRobot::Planar(p) => RobotTable { planar: Some(p), ..none },
+            RawRobot::Urdf(u) => RobotTable {
+                model: None,
+                urdf: Some(u.urdf),
+                base_link: u.base_link,
+                tip_link: u.tip_link,
+                gravity_m_s2: u.gravity_m_s2,
+                gravity_compensated: u.gravity_compensated,
+                home_q_rad: u.home_q_rad,
+                armature_kg_m2: u.armature_kg_m2,
+                ..none
+            },
         }
     }
 }

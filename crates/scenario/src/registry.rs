@@ -22,7 +22,7 @@ use std::sync::Arc;
 use serde::de::DeserializeOwned;
 use teleop_core::controller::AnyController;
 use teleop_core::gains::GainReport;
-use teleop_core::{DelayProfile, Phantom, PlanarArm, Robot, SideName};
+use teleop_core::{Chain, DelayProfile, Phantom, PlanarArm, Robot, SideName, Vector};
 use toml::de::DeValue;
 use toml::Spanned;
 
@@ -99,9 +99,9 @@ impl<const N: usize, R> SideContext<'_, N, R> {
         self.sides.spec(self.side)
     }
 
-    /// `tau_M` (Nm).
-    pub fn tau_max(&self) -> f64 {
-        self.scenario.tau_max_nm
+    /// `tau_M` per joint (Nm).
+    pub fn tau_max(&self) -> Vector<N> {
+        self.scenario.tau_max_vector()
     }
 
     /// The tick period (s).
@@ -127,6 +127,11 @@ impl<const N: usize, R> CheckContext<'_, N, R> {
         &self.sides.robot
     }
 
+    /// `tau_M` per joint (Nm).
+    pub fn tau_max(&self) -> Vector<N> {
+        self.scenario.tau_max_vector()
+    }
+
     /// The mass of the operator's hand on the master (kg), if the scenario has one.
     pub fn hand_mass(&self) -> Option<f64> {
         self.sides.master.plant.impedance.map(|i| i.mass_kg)
@@ -145,7 +150,7 @@ pub struct Table<'a> {
     pub joints: usize,
     /// The tick period (s).
     pub period_s: f64,
-    /// `tau_M` (Nm).
+    /// The largest `tau_M` (Nm).
     pub tau_max_nm: f64,
 }
 
@@ -263,6 +268,43 @@ impl RobotKind<2> for PlanarArm {
     }
 }
 
+/// The [`Entry`] methods and the [`RobotKind`] of a URDF chain of each joint count a scenario may
+/// have (`crate::SCENARIO_CHAIN_JOINTS`): an object-safe trait needs one method per type.
+macro_rules! chain_kinds {
+    ($( $n:literal $build:ident $check:ident ),* $(,)?) => {
+        $(
+            impl RobotKind<$n> for Chain<$n> {
+                fn build(entry: &dyn Entry, gains: &Gains, ctx: &SideContext<'_, $n, Self>) -> AnyController<$n, Self> {
+                    entry.$build(gains, ctx)
+                }
+                fn check(entry: &dyn Entry, gains: &Gains, ctx: &CheckContext<'_, $n, Self>) -> GainReport {
+                    entry.$check(gains, ctx)
+                }
+            }
+        )*
+        /// The chain entry points of [`Entry`], implemented for every registered definition.
+        #[doc(hidden)]
+        pub trait ChainEntry {
+            $(
+                fn $build(&self, gains: &Gains, ctx: &SideContext<'_, $n, Chain<$n>>) -> AnyController<$n, Chain<$n>>;
+                fn $check(&self, gains: &Gains, ctx: &CheckContext<'_, $n, Chain<$n>>) -> GainReport;
+            )*
+        }
+        impl<D: ControllerDef> ChainEntry for Registered<D> {
+            $(
+                fn $build(&self, gains: &Gains, ctx: &SideContext<'_, $n, Chain<$n>>) -> AnyController<$n, Chain<$n>> {
+                    D::build(Self::gains(gains), ctx)
+                }
+                fn $check(&self, gains: &Gains, ctx: &CheckContext<'_, $n, Chain<$n>>) -> GainReport {
+                    D::check(Self::gains(gains), ctx)
+                }
+            )*
+        }
+    };
+}
+
+chain_kinds!(2 build_chain2 check_chain2, 3 build_chain3 check_chain3, 6 build_chain6 check_chain6, 7 build_chain7 check_chain7);
+
 /// A controller's checked gains, as the registry keeps them (the [`ControllerDef::Gains`] of the
 /// entry that made them).
 pub type Gains = dyn Any + Send + Sync;
@@ -270,7 +312,7 @@ pub type Gains = dyn Any + Send + Sync;
 /// A registered controller, object-safe: [`ControllerDef`] with its generic methods
 /// instantiated for every robot model ([`RobotKind`]). Implemented for every `ControllerDef`
 /// through [`Registry::with`]; not meant to be implemented by hand.
-pub trait Entry: Send + Sync + Debug {
+pub trait Entry: ChainEntry + Send + Sync + Debug {
     fn name(&self) -> &'static str;
     fn label(&self) -> &'static str;
     fn about(&self) -> &'static str;

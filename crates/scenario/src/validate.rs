@@ -4,10 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
+use teleop_core::chain::Chain;
 use teleop_core::delay::{DelayError, DelayProfile};
 use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, PlantState, Sine, Stops, Wall};
 use teleop_core::robot::{Phantom, PhantomGeometry, Robot, Segment};
 use teleop_core::{PlanarArm, SideName, Vector};
+
+use crate::urdf::AnyChain;
 
 use crate::raw::*;
 use crate::registry::{Configured, Registry, Table};
@@ -48,7 +51,29 @@ impl<const N: usize, R> Sides<N, R> {
 pub enum Setup {
     Phantom(Sides<3, Phantom>),
     Planar(Sides<2, PlanarArm>),
+    /// A robot from a URDF, by joint count (the counts [`SCENARIO_CHAIN_JOINTS`] lists).
+    Chain2(Sides<2, Chain<2>>),
+    Chain3(Sides<3, Chain<3>>),
+    Chain6(Sides<6, Chain<6>>),
+    Chain7(Sides<7, Chain<7>>),
 }
+
+impl Setup {
+    /// The robot's joint count.
+    pub fn joints(&self) -> usize {
+        match self {
+            Setup::Phantom(_) | Setup::Chain3(_) => 3,
+            Setup::Planar(_) | Setup::Chain2(_) => 2,
+            Setup::Chain6(_) => 6,
+            Setup::Chain7(_) => 7,
+        }
+    }
+}
+
+/// The joint counts a scenario's URDF robot may have: each is compiled into every executable
+/// (the simulation, the nodes, the sweeps), so the list is kept to the arms shipped and the
+/// common ones.
+pub const SCENARIO_CHAIN_JOINTS: [usize; 4] = [2, 3, 6, 7];
 
 /// Link watchdog settings (ms) and the safe state's damping, with defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,7 +134,11 @@ pub struct Scenario {
     pub substeps: u32,
     /// The controller run unless a flag says otherwise (one of [`Scenario::controllers`]).
     pub controller: String,
+    /// The largest actuator limit `tau_M` (Nm): the one of every joint unless
+    /// `saturation.tau_max_nm` lists one per joint.
     pub tau_max_nm: f64,
+    /// `tau_M` per joint (Nm), base to tip.
+    pub tau_max_per_joint_nm: Vec<f64>,
     /// The model named by `robot.model` (its joint count is the `N` of [`Scenario::setup`]).
     pub robot: RobotModel,
     /// The robot and both sides, typed by the joint count.
@@ -251,7 +280,6 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
     if raw.substeps == 0 || raw.substeps > 1000 {
         return v.fail("substeps", format!("must be in 1..=1000 (got {})", raw.substeps));
     }
-    let tau_max_nm = v.positive("saturation.tau_max_nm", raw.saturation.tau_max_nm)?;
     let dt = period_us as f64 * 1e-6;
     let delay_master_to_slave = delay("delays.master_to_slave", &raw.delays.master_to_slave, file)?;
     let delay_slave_to_master = delay("delays.slave_to_master", &raw.delays.slave_to_master, file)?;
@@ -264,8 +292,26 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
             let robot = planar(&v, p)?;
             Setup::Planar(sides(&v, &raw, robot, robot.gravity)?)
         }
+        RawRobot::Urdf(u) => urdf_setup(&v, &raw, u, file)?,
     };
-    let joints = raw.robot.model().joints();
+    let joints = setup.joints();
+    let tau_max_per_joint_nm = match &raw.saturation.tau_max_nm {
+        OneOrPerJoint::All(x) => vec![v.positive("saturation.tau_max_nm", *x)?; joints],
+        OneOrPerJoint::PerJoint(list) => {
+            if list.len() != joints {
+                return v.fail(
+                    "saturation.tau_max_nm",
+                    format!("lists {} limits; the robot has {joints} joints (or give one number for all)", list.len()),
+                );
+            }
+            let mut out = Vec::with_capacity(joints);
+            for (i, x) in list.iter().enumerate() {
+                out.push(v.positive(&format!("saturation.tau_max_nm[{i}]"), *x)?);
+            }
+            out
+        }
+    };
+    let tau_max_nm = tau_max_per_joint_nm.iter().copied().fold(0.0, f64::max);
     let controllers = controllers(file, registry, &tables, text, &mut document, joints, dt, tau_max_nm)?;
     if !controllers.iter().any(|c| c.name() == raw.controller) {
         let has: Vec<&str> = controllers.iter().map(Configured::name).collect();
@@ -328,6 +374,7 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
         substeps: raw.substeps,
         controller: raw.controller.clone(),
         tau_max_nm,
+        tau_max_per_joint_nm,
         robot: raw.robot.model(),
         setup,
         delay_master_to_slave,
@@ -376,6 +423,60 @@ fn planar(v: &Checker, p: &RawPlanar) -> Result<PlanarArm, ConfigError> {
         m2: v.positive(&f("m2_kg"), p.m2_kg)?,
         gravity: v.non_negative(&f("gravity_m_s2"), p.gravity_m_s2)?,
         limits,
+    })
+}
+
+/// The sides of a robot from a URDF file.
+fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Result<Setup, ConfigError> {
+    if u.urdf.trim().is_empty() {
+        return v.fail("robot.urdf", "must name a URDF file");
+    }
+    let path = file.parent().unwrap_or(Path::new(".")).join(&u.urdf);
+    let gravity = v.non_negative("robot.gravity_m_s2", u.gravity_m_s2.unwrap_or(9.81))?;
+    let arm_gravity = if u.gravity_compensated.unwrap_or(false) { 0.0 } else { gravity };
+    let loaded = crate::urdf::load(&path, u.base_link.as_deref(), u.tip_link.as_deref(), arm_gravity)
+        .map_err(|e| ConfigError { file: file.to_path_buf(), field: "robot.urdf".into(), reason: e.to_string() })?;
+    fn home<const N: usize>(v: &Checker, u: &RawUrdf, mut c: Chain<N>) -> Result<Chain<N>, ConfigError> {
+        let field = "robot.armature_kg_m2";
+        let armature: [f64; N] = match &u.armature_kg_m2 {
+            None => [0.0; N],
+            Some(OneOrPerJoint::All(x)) => [v.non_negative(field, *x)?; N],
+            Some(OneOrPerJoint::PerJoint(list)) => {
+                let a = v.array::<N>(field, list, "one per joint")?;
+                for (i, x) in a.iter().enumerate() {
+                    v.non_negative(&format!("{field}[{i}]"), *x)?;
+                }
+                a
+            }
+        };
+        for (j, a) in c.joints.iter_mut().zip(armature) {
+            j.armature = a;
+        }
+        match &u.home_q_rad {
+            None => Ok(c),
+            Some(q) => Ok(c.with_home(&Vector::<N>::from(v.array::<N>("robot.home_q_rad", q, "one per joint")?))),
+        }
+    }
+    Ok(match loaded.chain {
+        AnyChain::J2(c) => Setup::Chain2(sides(v, raw, home(v, u, c)?, gravity)?),
+        AnyChain::J3(c) => Setup::Chain3(sides(v, raw, home(v, u, c)?, gravity)?),
+        AnyChain::J6(c) => Setup::Chain6(sides(v, raw, home(v, u, c)?, gravity)?),
+        AnyChain::J7(c) => Setup::Chain7(sides(v, raw, home(v, u, c)?, gravity)?),
+        _ => {
+            return v.fail(
+                "robot.urdf",
+                format!(
+                    "{}: the chain from {:?} to {:?} has {} moving joints; a scenario's robot may have {:?} (`teleop \
+                     robot` checks any chain of 1 to {})",
+                    path.display(),
+                    loaded.base,
+                    loaded.tip,
+                    loaded.joints.len(),
+                    SCENARIO_CHAIN_JOINTS,
+                    crate::urdf::MAX_CHAIN_JOINTS
+                ),
+            )
+        }
     })
 }
 

@@ -109,8 +109,10 @@ fn every_shipped_config_loads() {
         assert!(!s.name.trim().is_empty(), "{}: empty name", f.display());
         assert!(s.ticks() > 0, "{}: no ticks", f.display());
         // The model's joint count is the type-level one of its sides.
-        assert_eq!(s.joints(), s.robot.joints(), "{}", f.display());
-        assert_eq!(s.robot.as_str(), s.dispatch(RobotName), "{}", f.display());
+        assert_eq!(s.setup.joints(), s.joints(), "{}", f.display());
+        if s.robot != RobotModel::Urdf {
+            assert_eq!(s.robot.as_str(), s.dispatch(RobotName), "{}", f.display());
+        }
         assert!(s.tau_max_nm > 0.0 && s.tau_max_nm.is_finite());
     }
 }

@@ -4,3 +4,4 @@
 mod config_files;
 mod delay_spec;
 mod sensor_config;
+mod urdf;

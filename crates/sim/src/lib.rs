@@ -283,8 +283,8 @@ fn simulate_with<const N: usize, R: RobotKind<N>>(
     let mut sync = Accumulator::new(N);
     let mut em = Accumulator::new(N);
     let mut es = Accumulator::new(N);
-    let mut tm = TorqueStats::new(N, s.tau_max_nm);
-    let mut ts = TorqueStats::new(N, s.tau_max_nm);
+    let mut tm = TorqueStats::new(&s.tau_max_per_joint_nm);
+    let mut ts = TorqueStats::new(&s.tau_max_per_joint_nm);
     let (mut stops_m, mut stops_s) = (StopCounter::default(), StopCounter::default());
     let mut range_m = vec![[f64::INFINITY, f64::NEG_INFINITY]; N];
     let mut range_s = range_m.clone();

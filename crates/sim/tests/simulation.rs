@@ -185,7 +185,7 @@ fn header_names_the_columns() {
 fn torque_never_exceeds_tau_max() {
     for path in shipped_configs() {
         let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
-        let n = s.robot.joints();
+        let n = s.joints();
         for kind in ["paper", "baseline"] {
             let run = simulate(&s, kind).expect("the scenario has the controller");
             let what = format!("{} / {}", s.name, kind);
@@ -221,12 +221,12 @@ fn summary_matches_rows() {
     ] {
         let mut s = load(name);
         if let Some(t) = tau_max {
-            s.tau_max_nm = t;
+            s.set_tau_max_nm(t);
         }
         let run = simulate(&s, kind).expect("the scenario has the controller");
         let sum = &run.summary;
         let t = Table::new(&run);
-        let n = s.robot.joints();
+        let n = s.joints();
         let rows = t.rows();
         let what = format!("{name} / {} / tau_M {}", kind, s.tau_max_nm);
         assert_eq!(sum.joints, n);
@@ -346,7 +346,7 @@ fn baseline_suffers_from_the_payload() {
 #[test]
 fn planar_runs_with_two_joints() {
     let s = load("planar-free-motion");
-    assert_eq!(s.robot.joints(), 2);
+    assert_eq!(s.joints(), 2);
     let run = simulate(&s, "paper").expect("the scenario has the controller");
     assert_eq!(run.header, header_for(&s, s.require_controller("paper").expect("paper")));
     assert_eq!(run.header.len(), 1 + 10 * 2 + 1 + 4 + 2);

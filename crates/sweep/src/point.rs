@@ -18,7 +18,7 @@ pub fn validate(text: &str, base_path: &Path, registry: &Registry) -> Result<Sce
 
 /// The robot's joint count.
 pub fn joints(s: &Scenario) -> usize {
-    s.robot.joints()
+    s.joints()
 }
 
 /// Where a chosen point's samples go.

@@ -149,7 +149,7 @@ impl Master {
 /// The safe state's torque for a measured velocity: `clip(P(-B qdot / tau_M))`, `B` the
 /// scenario's `[link] safe_damping_nms_per_rad` (0.08 by default), `tau_M = 0.2`.
 fn safe_torque(dq: &Vector<3>) -> Vector<3> {
-    actuate(&(-dq * 0.08), 0.2).tau
+    actuate(&(-dq * 0.08), &Vector::repeat(0.2)).tau
 }
 
 #[test]

@@ -43,7 +43,7 @@ impl ControllerDef for Baseline {
 
     fn check<const N: usize, R: RobotKind<N>>(g: &BaselineGains, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let gamma = ctx.robot().max_gravity_torque();
-        let side = |name| check_baseline(name, g, ctx.scenario.tau_max_nm, gamma.as_slice());
+        let side = |name| check_baseline(name, g, &ctx.scenario.tau_max_per_joint_nm, gamma.as_slice());
         GainReport::Baseline([side("master"), side("slave")])
     }
 }

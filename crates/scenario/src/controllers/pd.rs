@@ -82,11 +82,13 @@ impl ControllerDef for Pd {
     /// (PD-2) needs the inertia's smallest eigenvalue, with the hand's mass on the master.
     fn check<const N: usize, R: RobotKind<N>>(g: &PdSpec, ctx: &CheckContext<'_, N, R>) -> GainReport {
         let s = ctx.scenario;
-        let inertia_m = InertiaBound::of(ctx.robot(), ctx.hand_mass());
-        let inertia_s = InertiaBound::of(ctx.robot(), None);
+        let (master, slave) = (g.gains::<N>(SideName::Master), g.gains::<N>(SideName::Slave));
+        let inertia_m =
+            InertiaBound::of(ctx.robot(), ctx.hand_mass()).for_damping(ctx.robot(), ctx.hand_mass(), &master.b);
+        let inertia_s = InertiaBound::of(ctx.robot(), None).for_damping(ctx.robot(), None, &slave.b);
         GainReport::Pd(check_pd(
-            &g.gains::<N>(SideName::Master),
-            &g.gains::<N>(SideName::Slave),
+            &master,
+            &slave,
             &s.delay_master_to_slave,
             &s.delay_slave_to_master,
             s.period_s(),

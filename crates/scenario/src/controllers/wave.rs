@@ -106,7 +106,7 @@ impl ControllerDef for Wave {
     fn build<const N: usize, R: RobotKind<N>>(g: &WaveGains, ctx: &SideContext<'_, N, R>) -> AnyController<N, R> {
         let gains = Wave::gains_for(g, ctx.runner);
         let incoming = ctx.incoming_delay().clone();
-        let bound = wave_bound(gains.b, ctx.scenario.plausibility.max_speed_rad_s, ctx.tau_max());
+        let bound = wave_bound(gains.b, ctx.scenario.plausibility.max_speed_rad_s, ctx.scenario.tau_max_nm);
         AnyController::Wave(
             WaveController::new(ctx.side, gains, ctx.tau_max(), ctx.robot().clone(), incoming).with_wave_bound(bound),
         )
