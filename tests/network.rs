@@ -40,6 +40,25 @@ fn comparison_at_1_khz_through_the_delay_proxy_matches_the_simulation() {
     println!("loopback at 1 kHz: {figures}");
 }
 
+/// Two 7-joint Panda arms at their 1 kHz and two 6-joint UR5e arms at 500 Hz, from their URDFs,
+/// through the delay proxy: the same figures against the in-process simulation, each joint held
+/// to its own torque limit.
+#[test]
+fn urdf_arms_through_the_delay_proxy_match_the_simulation() {
+    for (name, rate) in [("panda-comparison", 1000.0), ("ur5e-comparison", 500.0)] {
+        let _serial = serial();
+        let dir = tempfile::tempdir().expect("temp dir");
+        let out = dir.path();
+        let scenario = config(name);
+        // 6 s, as the comparison's test: at its end both delays are short, so nearly every
+        // datagram sent has arrived.
+        let duration = 6.0;
+        Trio::start(&scenario, out, duration, Ports::free(), Default::default()).finish(30);
+        let figures = assert_networked_run(&scenario, out, duration, rate);
+        println!("{name}: {figures}");
+    }
+}
+
 /// A proxy that reads its sockets late at a session's start (stopped with SIGSTOP from just
 /// before t = 0 to 150 ms after, while both nodes send into its socket buffers) still maps every
 /// genuine datagram: it stamps them with the kernel's receive time, so the backlog keeps its

@@ -31,6 +31,8 @@ pub fn assert_networked_run(scenario: &Path, out: &Path, duration: f64, rate_hz:
     let counts = ProxyCounts::of_run(&out.join("proxy"));
     let sim = simulate_at(scenario, duration, Some(rate_hz), &out.join("sim"));
     let report = format!("master {ms}\nslave {ss}\nproxy {ps}");
+    // Each joint's actuator limit, from the scenario (one for all joints in the PHANToM's).
+    let tau_max = teleop_scenario::Scenario::load(scenario).expect("the scenario loads").tau_max_per_joint_nm;
 
     let deadlines_of_run = duration * rate_hz;
     for (name, node) in [("master", &ms), ("slave", &ss)] {
@@ -47,8 +49,10 @@ pub fn assert_networked_run(scenario: &Path, out: &Path, duration: f64, rate_hz:
         assert!(received as f64 > 0.9 * ticks as f64, "{name}: received {received} of ~{ticks}\n{report}");
         let rate = node.success_rate_last_100();
         assert!(rate >= 0.99, "{name}: success rate {rate}\n{report}");
-        for tau in node.max_abs_torque() {
-            assert!(tau <= 0.2, "{name}: |tau| = {tau} > tau_M\n{report}");
+        let taus = node.max_abs_torque();
+        assert_eq!(taus.len(), tau_max.len(), "{name}: one max |tau| per joint\n{report}");
+        for (j, (tau, limit)) in taus.iter().zip(&tau_max).enumerate() {
+            assert!(tau <= limit, "{name}: joint {}: |tau| = {tau} > tau_M = {limit}\n{report}", j + 1);
         }
         assert_eq!(node.rejected(), 0, "{name}\n{report}");
         assert_eq!(node.dropped_rows(), 0, "{name}\n{report}");
@@ -57,10 +61,10 @@ pub fn assert_networked_run(scenario: &Path, out: &Path, duration: f64, rate_hz:
         let samples = Samples::read(&out.join(side));
         let cols: Vec<&String> =
             samples.header().iter().filter(|h| h.starts_with("tau") && !h.starts_with("taubar")).collect();
-        assert_eq!(cols.len(), 3, "{:?}", samples.header());
-        for c in cols {
+        assert_eq!(cols.len(), tau_max.len(), "{:?}", samples.header());
+        for (c, limit) in cols.into_iter().zip(&tau_max) {
             for (row, tau) in samples.column(c).into_iter().enumerate() {
-                assert!(tau.abs() <= 0.2, "{side}: {c} = {tau} in row {row}");
+                assert!(tau.abs() <= *limit, "{side}: {c} = {tau} in row {row} > tau_M = {limit}");
             }
         }
     }

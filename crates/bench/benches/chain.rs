@@ -9,6 +9,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use teleop_core::plant::{Exogenous, Friction, Plant, PlantConfig, PlantState};
 use teleop_core::{Chain, ChainJoint, Inertial, JointKind, Vector};
 
 /// One link of the table: origin translation, origin roll about x, mass, centre of mass,
@@ -113,5 +114,73 @@ fn terms_and_rnea(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, forward_dynamics, terms_and_rnea);
+/// A bare plant (no hand, friction, stops or payload) of `robot`: what a plant tick costs in
+/// rigid-body dynamics alone, to set beside Pinocchio's (`scripts/bench-dynamics.sh`).
+fn bare_plant<const N: usize, R: teleop_core::Robot<N>>(robot: R, q: Vector<N>) -> Plant<N, R> {
+    let config = PlantConfig {
+        impedance: None,
+        exogenous: Exogenous::None,
+        friction: Friction { viscous: 0.0, coulomb: 0.0, slope: 1.0 },
+        stops: None,
+        wall: None,
+        payload: None,
+        gravity: 9.81,
+        substeps: 4,
+    };
+    Plant::new(robot, config, PlantState::at_rest(q))
+}
+
+fn shipped(file: &str) -> teleop_scenario::urdf::AnyChain {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots").join(file);
+    teleop_scenario::urdf::load(&path, None, None, 9.81).expect("the shipped URDF loads").chain
+}
+
+/// The shipped Panda (robots/panda.urdf, 7 joints): one forward dynamics and one plant tick (4
+/// RK4 sub-steps, 16 evaluations of the dynamics), the figures Pinocchio's are set beside; and
+/// the planar arm through the generic path against its hand-derived model, one plant tick each.
+fn shipped_arms(c: &mut Criterion) {
+    let teleop_scenario::urdf::AnyChain::J7(panda) = shipped("panda.urdf") else { panic!("7 joints") };
+    let xs = states::<7>();
+    let mut k = 0usize;
+    c.bench_function("panda.urdf forward dynamics (CRBA + Cholesky)", |b| {
+        b.iter(|| {
+            k = (k + 1) % 1000;
+            let (q, qd, tau) = &xs[k];
+            black_box(panda.forward_dynamics(black_box(q), black_box(qd), black_box(tau)))
+        })
+    });
+    let home = Vector::<7>::from_column_slice(&[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
+    let mut plant = bare_plant(panda, home);
+    let mut t = 0.0;
+    c.bench_function("panda.urdf plant tick (4 RK4 sub-steps)", |b| {
+        b.iter(|| {
+            k = (k + 1) % 1000;
+            t += 0.001;
+            let tau = xs[k].2 * 0.1;
+            plant.state = PlantState::at_rest(home);
+            black_box(plant.step(t, black_box(&tau), 0.001).expect("finite"))
+        })
+    });
+    let q2 = Vector::<2>::new(0.3, -0.4);
+    let mut hand = bare_plant(teleop_core::PlanarArm::default(), q2);
+    let teleop_scenario::urdf::AnyChain::J2(planar) = shipped("planar-2link.urdf") else { panic!("2 joints") };
+    let mut generic = bare_plant(planar, q2);
+    let tau = Vector::<2>::new(0.05, -0.02);
+    let mut group = c.benchmark_group("planar arm plant tick (4 RK4 sub-steps)");
+    group.bench_function("hand-derived", |b| {
+        b.iter(|| {
+            hand.state = PlantState::at_rest(q2);
+            black_box(hand.step(0.0, black_box(&tau), 0.002).expect("finite"))
+        })
+    });
+    group.bench_function("generic chain from URDF", |b| {
+        b.iter(|| {
+            generic.state = PlantState::at_rest(q2);
+            black_box(generic.step(0.0, black_box(&tau), 0.002).expect("finite"))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, forward_dynamics, terms_and_rnea, shipped_arms);
 criterion_main!(benches);

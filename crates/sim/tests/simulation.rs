@@ -386,3 +386,40 @@ fn zero_delay_tracks_better_than_paper_delays() {
         }
     }
 }
+
+/// The generic chain in the plant: `planar-free-motion` with its arm read from
+/// `robots/planar-2link.urdf` instead of the hand-derived `PlanarArm` runs the same 20 s: every
+/// joint position of both sides within 1e-9 rad at every tick, for the paper's controller and
+/// [34] (whose nominal gravity is the model's too).
+#[test]
+fn the_planar_arm_from_its_urdf_runs_as_the_hand_derived_one() {
+    let path = configs_dir().join("planar-free-motion.toml");
+    let text = std::fs::read_to_string(&path).expect("reads");
+    let start = text.find("[robot]").expect("a [robot] table");
+    let end = text.find("[delays]").expect("a [delays] table");
+    let urdf = configs_dir().join("../robots/planar-2link.urdf");
+    let robot = format!("[robot]\nurdf = {:?}\n\n", urdf.to_str().expect("utf-8"));
+    let dir = tempfile::tempdir().expect("temp dir");
+    let generic_path = dir.path().join("planar-free-motion-urdf.toml");
+    std::fs::write(&generic_path, format!("{}{robot}{}", &text[..start], &text[end..])).expect("writes");
+    let hand = load("planar-free-motion");
+    let generic = Scenario::load(&generic_path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(generic.joints(), 2);
+    for controller in ["paper", "baseline"] {
+        let a = simulate(&hand, controller).expect("runs");
+        let b = simulate(&generic, controller).expect("runs");
+        assert_eq!(a.header, b.header);
+        assert_eq!(a.row_count(), b.row_count());
+        let (ta, tb) = (Table::new(&a), Table::new(&b));
+        let mut worst = 0.0f64;
+        for col in ["qm1", "qm2", "qs1", "qs2"] {
+            for (x, y) in ta.col(col).iter().zip(tb.col(col)) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        assert!(worst <= 1e-9, "{controller}: positions differ by up to {worst:e} rad");
+        // Not trivially equal: the arm moved.
+        assert!(max_abs(&ta.col("qs1")) > 0.05, "{controller}: the slave did not move");
+        println!("{controller}: largest position difference {worst:e} rad over {} ticks", a.row_count());
+    }
+}
