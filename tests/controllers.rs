@@ -108,7 +108,7 @@ fn wave_energy_guard_holds_on_every_shipped_scenario() {
         assert_eq!(s.failure, None, "{name}");
         let p = s.passivity.as_ref().unwrap_or_else(|| panic!("{name}: no passivity in summary.json"));
         for (side, c) in [("master", &p.master), ("slave", &p.slave)] {
-            // One entry per joint: the shipped arms have 2, 3, 6 and 7.
+            // One entry per joint: the shipped arms have 2, 3 (the PHANToM), 6 and 7.
             let n = c.e_recv_j.len();
             assert!([2, 3, 6, 7].contains(&n), "{name} {side}: {n} joints");
             assert_eq!((c.min_sent_minus_received_j.len(), c.min_reservoir_j.len()), (n, n), "{name} {side}");

@@ -125,26 +125,32 @@ pub fn effective_delay_bound(max_delay: f64, dt: f64) -> f64 {
 /// joint spanning the joint range (`m_task`: the hand's mass on the master, 0 without one). Not
 /// for a tick (it visits `points_per_joint^N` points).
 pub fn min_inertia_eigenvalue<const N: usize, R: Robot<N>>(robot: &R, task_mass: f64, points_per_joint: usize) -> f64 {
+    let mut best = f64::INFINITY;
+    for_each_posture(robot, points_per_joint, |q| {
+        let j = robot.jacobian(q);
+        let a = robot.mass(q) + j.transpose() * j * task_mass;
+        best = best.min(min_symmetric_eigenvalue(&a));
+    });
+    best
+}
+
+/// Call `f` at every posture of a grid of `points_per_joint` points per joint spanning the joint
+/// range (a joint without limits, continuous, turns through one revolution).
+fn for_each_posture<const N: usize, R: Robot<N>>(robot: &R, points_per_joint: usize, mut f: impl FnMut(&Vector<N>)) {
     let limits = robot.joint_limits();
     let steps = points_per_joint.max(2);
     let total = steps.pow(N as u32);
-    let mut best = f64::INFINITY;
     for idx in 0..total {
         let mut rest = idx;
         let mut q = Vector::<N>::zeros();
         for (j, lim) in limits.iter().enumerate() {
             let s = rest % steps;
             rest /= steps;
-            // A joint without limits (continuous) turns through one revolution.
             let [lo, hi] = if lim[0].is_finite() && lim[1].is_finite() { *lim } else { [-PI, PI] };
             q[j] = lo + (hi - lo) * s as f64 / (steps - 1) as f64;
         }
-        let m = robot.mass(&q);
-        let j = robot.jacobian(&q);
-        let a = m + j.transpose() * j * task_mass;
-        best = best.min(min_symmetric_eigenvalue(&a));
+        f(&q);
     }
-    best
 }
 
 /// The smallest eigenvalue of a symmetric matrix, by cyclic Jacobi rotations (any `N`).
@@ -190,27 +196,20 @@ pub fn max_damping_rate<const N: usize, R: Robot<N>>(
     b: &[f64; N],
     points_per_joint: usize,
 ) -> f64 {
-    let limits = robot.joint_limits();
-    let steps = points_per_joint.max(2);
-    let total = steps.pow(N as u32);
     let root = Vector::<N>::from_fn(|i, _| b[i].max(0.0).sqrt());
     let mut worst = 0.0f64;
-    for idx in 0..total {
-        let mut rest = idx;
-        let mut q = Vector::<N>::zeros();
-        for (j, lim) in limits.iter().enumerate() {
-            let s = rest % steps;
-            rest /= steps;
-            let [lo, hi] = if lim[0].is_finite() && lim[1].is_finite() { *lim } else { [-PI, PI] };
-            q[j] = lo + (hi - lo) * s as f64 / (steps - 1) as f64;
-        }
-        let j = robot.jacobian(&q);
-        let a = robot.mass(&q) + j.transpose() * j * task_mass;
-        let Some(inv) = a.try_inverse() else { return f64::INFINITY };
-        let mut s = Matrix::<N>::from_fn(|r, c| root[r] * inv[(r, c)] * root[c]);
-        s = (s + s.transpose()) * 0.5;
-        worst = worst.max(-min_symmetric_eigenvalue(&(-s)));
-    }
+    for_each_posture(robot, points_per_joint, |q| {
+        let j = robot.jacobian(q);
+        let a = robot.mass(q) + j.transpose() * j * task_mass;
+        let rate = match a.try_inverse() {
+            Some(inv) => {
+                let s = Matrix::<N>::from_fn(|r, c| root[r] * inv[(r, c)] * root[c]);
+                -min_symmetric_eigenvalue(&(-(s + s.transpose()) * 0.5))
+            }
+            None => f64::INFINITY,
+        };
+        worst = worst.max(rate);
+    });
     worst
 }
 

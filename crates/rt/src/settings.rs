@@ -139,56 +139,44 @@ pub fn lock_all_memory() -> bool {
     unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 }
 }
 
+/// The kernel's `struct sched_attr` (its first version, `SCHED_ATTR_SIZE_VER0`, 48 bytes).
+#[repr(C)]
+#[derive(Default)]
+struct SchedAttr {
+    size: u32,
+    sched_policy: u32,
+    sched_flags: u64,
+    sched_nice: i32,
+    sched_priority: u32,
+    sched_runtime: u64,
+    sched_deadline: u64,
+    sched_period: u64,
+}
+
 /// Ask the kernel's fair scheduler (EEVDF, Linux 6.12 and later) for a time slice of
-/// `slice_ns` for the calling thread, which stays `SCHED_OTHER` at its nice level. A task whose
-/// slice is shorter than the running task's preempts it on waking, so a tick that shares its CPU
-/// with a busy thread waits at most about that thread's remaining... no: at most one short slice
-/// rather than a default slice of milliseconds. Needs no privilege; the kernel clamps the slice to
-/// 0.1-100 ms. False when refused (older kernels ignore the field or reject the call).
+/// `slice_ns` for the calling thread, which stays `SCHED_OTHER` at its nice level. A thread
+/// whose slice is shorter than the running thread's preempts it on waking, so a tick that shares
+/// its CPU with a busy thread does not wait for that thread's default slice (1.4 ms here) to run
+/// out. Needs no privilege; the kernel clamps the slice to 0.1-100 ms. False when refused (older
+/// kernels ignore the field or reject the call).
 pub fn request_slice(slice_ns: u64) -> bool {
-    #[repr(C)]
-    struct SchedAttr {
-        size: u32,
-        sched_policy: u32,
-        sched_flags: u64,
-        sched_nice: i32,
-        sched_priority: u32,
-        sched_runtime: u64,
-        sched_deadline: u64,
-        sched_period: u64,
-    }
     // SAFETY: getpriority takes only integers.
     let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
     let attr = SchedAttr {
         size: std::mem::size_of::<SchedAttr>() as u32,
         sched_policy: libc::SCHED_OTHER as u32,
-        sched_flags: 0,
         sched_nice: nice,
-        sched_priority: 0,
         sched_runtime: slice_ns,
-        sched_deadline: 0,
-        sched_period: 0,
+        ..SchedAttr::default()
     };
-    // SAFETY: `attr` is a valid, initialized sched_attr of the size it declares (the kernel's
-    // SCHED_ATTR_SIZE_VER0 layout) that outlives the call; pid 0 is the calling thread.
+    // SAFETY: `attr` is a valid, initialized sched_attr of the size it declares that outlives
+    // the call; pid 0 is the calling thread.
     unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0u32) == 0 }
 }
 
 /// The calling thread's fair-class slice (ns) as the kernel reports it, or `None` when the
 /// kernel does not report one.
 pub fn current_slice_ns() -> Option<u64> {
-    #[repr(C)]
-    #[derive(Default)]
-    struct SchedAttr {
-        size: u32,
-        sched_policy: u32,
-        sched_flags: u64,
-        sched_nice: i32,
-        sched_priority: u32,
-        sched_runtime: u64,
-        sched_deadline: u64,
-        sched_period: u64,
-    }
     let mut attr = SchedAttr::default();
     // SAFETY: `attr` is writable and of the size passed; pid 0 is the calling thread.
     let rc = unsafe {

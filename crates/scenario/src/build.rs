@@ -26,7 +26,6 @@ impl Scenario {
             Setup::Phantom(sides) => v.with(self, sides),
             Setup::Planar(sides) => v.with(self, sides),
             Setup::Chain2(sides) => v.with(self, sides),
-            Setup::Chain3(sides) => v.with(self, sides),
             Setup::Chain6(sides) => v.with(self, sides),
             Setup::Chain7(sides) => v.with(self, sides),
         }

@@ -303,7 +303,7 @@ macro_rules! chain_kinds {
     };
 }
 
-chain_kinds!(2 build_chain2 check_chain2, 3 build_chain3 check_chain3, 6 build_chain6 check_chain6, 7 build_chain7 check_chain7);
+chain_kinds!(2 build_chain2 check_chain2, 6 build_chain6 check_chain6, 7 build_chain7 check_chain7);
 
 /// A controller's checked gains, as the registry keeps them (the [`ControllerDef::Gains`] of the
 /// entry that made them).

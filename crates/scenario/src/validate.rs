@@ -53,7 +53,6 @@ pub enum Setup {
     Planar(Sides<2, PlanarArm>),
     /// A robot from a URDF, by joint count (the counts [`SCENARIO_CHAIN_JOINTS`] lists).
     Chain2(Sides<2, Chain<2>>),
-    Chain3(Sides<3, Chain<3>>),
     Chain6(Sides<6, Chain<6>>),
     Chain7(Sides<7, Chain<7>>),
 }
@@ -62,7 +61,7 @@ impl Setup {
     /// The robot's joint count.
     pub fn joints(&self) -> usize {
         match self {
-            Setup::Phantom(_) | Setup::Chain3(_) => 3,
+            Setup::Phantom(_) => 3,
             Setup::Planar(_) | Setup::Chain2(_) => 2,
             Setup::Chain6(_) => 6,
             Setup::Chain7(_) => 7,
@@ -71,9 +70,9 @@ impl Setup {
 }
 
 /// The joint counts a scenario's URDF robot may have: each is compiled into every executable
-/// (the simulation, the nodes, the sweeps), so the list is kept to the arms shipped and the
-/// common ones.
-pub const SCENARIO_CHAIN_JOINTS: [usize; 4] = [2, 3, 6, 7];
+/// (the simulation, the nodes, the sweeps, for clippy and the tests too), so the list is kept
+/// to the shipped arms: the planar arm, the UR5e, the Panda.
+pub const SCENARIO_CHAIN_JOINTS: [usize; 3] = [2, 6, 7];
 
 /// Link watchdog settings (ms) and the safe state's damping, with defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -459,7 +458,6 @@ fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Resul
     }
     Ok(match loaded.chain {
         AnyChain::J2(c) => Setup::Chain2(sides(v, raw, home(v, u, c)?, gravity)?),
-        AnyChain::J3(c) => Setup::Chain3(sides(v, raw, home(v, u, c)?, gravity)?),
         AnyChain::J6(c) => Setup::Chain6(sides(v, raw, home(v, u, c)?, gravity)?),
         AnyChain::J7(c) => Setup::Chain7(sides(v, raw, home(v, u, c)?, gravity)?),
         _ => {
