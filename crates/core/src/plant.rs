@@ -251,11 +251,15 @@ pub struct Plant<const N: usize, R> {
     pub robot: R,
     pub config: PlantConfig<N>,
     pub state: PlantState<N>,
+    /// The robot's own joint friction ([`Robot::joint_friction`]), read once here rather than
+    /// at each of a tick's 17 evaluations of the dynamics.
+    robot_friction: Option<(Vector<N>, Vector<N>)>,
 }
 
 impl<const N: usize, R: Robot<N>> Plant<N, R> {
     pub fn new(robot: R, config: PlantConfig<N>, initial: PlantState<N>) -> Self {
-        Plant { robot, config, state: initial }
+        let robot_friction = robot.joint_friction();
+        Plant { robot, config, state: initial, robot_friction }
     }
 
     /// The joint acceleration at time `t` under torque `tau` at the current state
@@ -306,7 +310,7 @@ impl<const N: usize, R: Robot<N>> Plant<N, R> {
     fn joint_effects(&self, q: &Vector<N>, qd: &Vector<N>) -> Vector<N> {
         let f = &self.config.friction;
         let mut out = Vector::<N>::from_fn(|i, _| -(f.viscous * qd[i] + f.coulomb * tanh_fast(f.slope * qd[i])));
-        if let Some((viscous, coulomb)) = self.robot.joint_friction() {
+        if let Some((viscous, coulomb)) = &self.robot_friction {
             for i in 0..N {
                 out[i] -= viscous[i] * qd[i] + coulomb[i] * tanh_fast(f.slope * qd[i]);
             }

@@ -97,13 +97,13 @@ impl<V> Columns<V> {
         index: usize,
     ) -> &mut Self {
         let column = Column { name: name.into(), unit, about: about.into(), read, index, place, array: false };
-        self.entries.push(Entry::Column(column));
         assert!(
-            self.len() <= crate::MAX_COLUMNS,
+            self.len() < crate::MAX_COLUMNS,
             "column {:?}: more than {} columns do not fit a row (teleop_record::MAX_COLUMNS)",
-            self.header().last(),
+            column.name,
             crate::MAX_COLUMNS
         );
+        self.entries.push(Entry::Column(column));
         self
     }
 

@@ -10,7 +10,6 @@
 //! the tip. `<visual>` and `<collision>` (meshes) are ignored.
 
 use std::collections::{HashMap, HashSet};
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -18,25 +17,19 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use teleop_core::chain::{Chain, ChainJoint, Inertial, JointKind};
 use teleop_core::math::Vector3;
 
-/// The most moving joints a chain may have (the joint counts the executables are built for).
+/// The most moving joints a chain may have (`teleop robot`, the core; a scenario's robot has one
+/// of `crate::SCENARIO_CHAIN_JOINTS`).
 pub const MAX_CHAIN_JOINTS: usize = 7;
 
 /// A URDF the dynamics cannot model, or cannot read.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}: {element}: {reason}", file.display())]
 pub struct UrdfError {
     pub file: PathBuf,
     /// The element at fault, e.g. `joint "panda_joint3"`, or the file as a whole.
     pub element: String,
     pub reason: String,
 }
-
-impl fmt::Display for UrdfError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}: {}", self.file.display(), self.element, self.reason)
-    }
-}
-
-impl std::error::Error for UrdfError {}
 
 /// A chain of any supported joint count.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -332,7 +325,7 @@ impl Builder<'_> {
         // Bodies: each moving joint's child link with its fixed attachments; fixed joints on the
         // path fold into the next moving joint's origin, or the tip.
         let mut joints: Vec<ChainJoint> = Vec::new();
-        let mut infos: Vec<JointInfo> = Vec::new();
+        let mut moved: Vec<&urdf_rs::Joint> = Vec::new();
         let mut fixed: Vec<String> = Vec::new();
         let mut pending = Isometry3::identity(); // from the current body frame to the next joint
         for j in &path {
@@ -340,7 +333,7 @@ impl Builder<'_> {
             if is_moving(j) {
                 let joint = self.joint(j, origin)?;
                 joints.push(joint);
-                infos.push(JointInfo { name: j.name.clone(), kind: kind_name(j), child: j.child.link.clone(), joint });
+                moved.push(j);
                 pending = Isometry3::identity();
             } else {
                 fixed.push(j.name.clone());
@@ -361,9 +354,17 @@ impl Builder<'_> {
                 }
             }
         }
-        for info in infos.iter_mut().zip(&joints) {
-            info.0.joint = *info.1;
-        }
+        // Listed once every body is complete.
+        let infos: Vec<JointInfo> = moved
+            .iter()
+            .zip(&joints)
+            .map(|(j, joint)| JointInfo {
+                name: j.name.clone(),
+                kind: kind_name(j),
+                child: j.child.link.clone(),
+                joint: *joint,
+            })
+            .collect();
         let moving_mass = joints.iter().map(|j| j.body.mass).sum();
         let name = intern(&robot.name);
         let g = Vector3::new(0.0, 0.0, -gravity);

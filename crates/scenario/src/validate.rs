@@ -435,7 +435,8 @@ fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Resul
     let arm_gravity = if u.gravity_compensated.unwrap_or(false) { 0.0 } else { gravity };
     let loaded = crate::urdf::load(&path, u.base_link.as_deref(), u.tip_link.as_deref(), arm_gravity)
         .map_err(|e| ConfigError { file: file.to_path_buf(), field: "robot.urdf".into(), reason: e.to_string() })?;
-    fn home<const N: usize>(v: &Checker, u: &RawUrdf, mut c: Chain<N>) -> Result<Chain<N>, ConfigError> {
+    /// The chain with the scenario's armature and home posture.
+    fn configured<const N: usize>(v: &Checker, u: &RawUrdf, mut c: Chain<N>) -> Result<Chain<N>, ConfigError> {
         let field = "robot.armature_kg_m2";
         let armature: [f64; N] = match &u.armature_kg_m2 {
             None => [0.0; N],
@@ -457,9 +458,9 @@ fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Resul
         }
     }
     Ok(match loaded.chain {
-        AnyChain::J2(c) => Setup::Chain2(sides(v, raw, home(v, u, c)?, gravity)?),
-        AnyChain::J6(c) => Setup::Chain6(sides(v, raw, home(v, u, c)?, gravity)?),
-        AnyChain::J7(c) => Setup::Chain7(sides(v, raw, home(v, u, c)?, gravity)?),
+        AnyChain::J2(c) => Setup::Chain2(sides(v, raw, configured(v, u, c)?, gravity)?),
+        AnyChain::J6(c) => Setup::Chain6(sides(v, raw, configured(v, u, c)?, gravity)?),
+        AnyChain::J7(c) => Setup::Chain7(sides(v, raw, configured(v, u, c)?, gravity)?),
         _ => {
             return v.fail(
                 "robot.urdf",
