@@ -131,6 +131,7 @@ fn configure(
     controller: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<(Configured, GainReport, Raised, bool)> {
     let raised: Raised = Arc::new(Mutex::new(None));
+    s.require_builtin_plants().map_err(|e| scenario_error(py, &e))?;
     match choice(s, controller)? {
         Choice::Registered(name) => {
             let configured = s.require_controller(&name).map_err(|e| scenario_error(py, &e))?.clone();

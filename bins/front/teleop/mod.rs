@@ -262,6 +262,7 @@ fn load(path: &Path, duration: Option<f64>, rate_hz: Option<f64>, registry: &Reg
 /// Check gains, simulate (rows streamed to `samples.csv`), write `summary.json` and the plots
 /// into `out`.
 fn sim_one(s: &Scenario, name: &str, out: &Path, args: &RunArgs, mcap: Option<&Path>) -> Result<Summary, Failure> {
+    s.require_builtin_plants().map_err(config_error)?;
     let controller = s.require_controller(name).map_err(config_error)?;
     let report = s.check_gains(name).map_err(config_error)?;
     if !report.proven() {

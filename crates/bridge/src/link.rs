@@ -101,8 +101,8 @@ pub enum Refusal {
     Mismatch { what: &'static str, ours: String, theirs: String },
 }
 
-/// Every counter of the node's side (PLANT-BRIDGE.md, "Counters").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Every counter of the node's side (PLANT-BRIDGE.md, "Counters"), serialized under its name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     pub hellos_sent: u64,
     pub commands_sent: u64,

@@ -202,6 +202,35 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
     ///
     /// Allocates nothing.
     pub fn step(&mut self, t: f64, remote: &Remote<N>, drive: Drive<N>) -> Result<Step<N>, PlantError> {
+        let dt = self.dt;
+        self.step_with(t, remote, drive, |plant, tau| plant.step(t, tau, dt))
+    }
+
+    /// [`Side::step`] for a plant that runs elsewhere (a node's external plant, PLANT-BRIDGE.md):
+    /// the state at `t` was measured and set ([`Side::measured`]) before the tick, the torque is
+    /// applied by the plant after it, and `qdd` is the acceleration the controller's update sees
+    /// (a device measures none: the node differences the measured velocities). The side has no
+    /// sensor model (the plant's measurements are its sensors). Allocates nothing.
+    pub fn step_measured(&mut self, t: f64, remote: &Remote<N>, drive: Drive<N>, qdd: &Vector<N>) -> Step<N> {
+        match self.step_with(t, remote, drive, |_, _| Ok::<_, std::convert::Infallible>(*qdd)) {
+            Ok(step) => step,
+            Err(never) => match never {},
+        }
+    }
+
+    /// The plant's state as a plant that runs elsewhere measured it (the state of the coming
+    /// [`Side::step_measured`]).
+    pub fn measured(&mut self, state: PlantState<N>) {
+        self.plant.state = state;
+    }
+
+    fn step_with<E>(
+        &mut self,
+        t: f64,
+        remote: &Remote<N>,
+        drive: Drive<N>,
+        plant_step: impl FnOnce(&mut Plant<N, R>, &Vector<N>) -> Result<Vector<N>, E>,
+    ) -> Result<Step<N>, E> {
         self.channel.sample_in_use(t, remote.send_time);
         if let Drive::Recover { reset: true, .. } = drive {
             self.controller.reset();
@@ -231,7 +260,7 @@ impl<const N: usize, R: Robot<N>> Side<N, R> {
             ExchangeKind::State => own,
             ExchangeKind::Wave => JointSample { q: own.q, qd: command.wave },
         };
-        let qdd = self.plant.step(t, &command.tau, self.dt)?;
+        let qdd = plant_step(&mut self.plant, &command.tau)?;
         let record = TickRecord {
             t,
             state,

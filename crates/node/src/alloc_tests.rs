@@ -241,3 +241,125 @@ fn a_node_tick_with_sensors_allocates_nothing() {
 fn a_wave_node_tick_allocates_nothing() {
     ticks_allocate_nothing("comparison", "wave", Kind::SlaveWave);
 }
+
+/// A node whose plant runs in another process (PLANT-BRIDGE.md): a fake plant on loopback
+/// answers every `servo_jf` with a `measured_js` (every 50th late, after the next tick, to be
+/// counted), the bridge's receiver reads on the test's thread between ticks as its thread would,
+/// the tick drains its queue, settles the state and sends the command. Nothing allocates in
+/// ticks 500 and on.
+#[test]
+fn a_node_tick_with_an_external_plant_allocates_nothing() {
+    use teleop_bridge::wire::{self, Header, Kind as PlantKind, Message};
+    use teleop_bridge::{LinkConfig as BridgeConfig, PlantLink};
+
+    use crate::node::PlantIo;
+    use crate::plant::{ExternalPlant, PlantReceiver, PLANT_QUEUE};
+
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/comparison.toml");
+    let s = Scenario::load(&path).expect("loads");
+    let teleop_scenario::Setup::Phantom(sides) = &s.setup else { panic!("a PHANToM scenario") };
+    let node_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let peer = UdpSocket::bind("127.0.0.1:0").expect("bind peer");
+    let node_addr = node_sock.local_addr().expect("addr");
+    let config = CoreConfig {
+        role: SideName::Master,
+        session_id: MASTER_SESSION,
+        peer: peer.local_addr().expect("addr"),
+        accept_from: None,
+        key: None,
+    };
+    let (core, endpoint) = NodeCore::new(&s, sides, s.require_controller("paper").expect("has it"), config);
+    // The bridge: the plant's socket and the node's, connected to each other; welcomed.
+    let plant = UdpSocket::bind("127.0.0.1:0").expect("bind plant");
+    plant.set_read_timeout(Some(std::time::Duration::from_secs(2))).expect("timeout");
+    let bridge = UdpSocket::bind("127.0.0.1:0").expect("bind bridge");
+    bridge.connect(plant.local_addr().expect("addr")).expect("connect");
+    let bridge_addr = bridge.local_addr().expect("addr");
+    let session = 0x77;
+    let mut link =
+        PlantLink::<3>::new(BridgeConfig::for_period(s.joint_names.clone(), PERIOD_NS), session).expect("ok");
+    let mut pbuf = [0u8; wire::MAX_LEN];
+    link.poll_hello(0, &mut pbuf).expect("hello");
+    let header = |kind, seq| Header { kind, joints: 3, session, seq, time_ns: seq * PERIOD_NS };
+    let n = wire::encode_welcome(
+        &mut pbuf,
+        header(PlantKind::Welcome, 0),
+        PERIOD_NS,
+        &["j1", "j2", "j3"],
+        &[0.1, 0.1, -0.1],
+        &[0.0; 3],
+        &[0.0; 3],
+    )
+    .expect("welcome");
+    assert_eq!(link.handle(0, &pbuf[..n]), teleop_bridge::Handled::Welcomed);
+    let core = core.with_external_plant(ExternalPlant::new(link, plant.local_addr().expect("addr"), 0.002));
+    let dir = tempfile::tempdir().expect("temp dir");
+    let header_row = core.columns().header();
+    let (rows, writer) =
+        teleop_record::rows::spawn(&dir.path().join("samples.csv"), header_row, 1 << 14).expect("writer");
+    let (events_tx, events) = crossbeam_channel::bounded(1024);
+    let slot = Arc::new(HeardSlot::new(endpoint.snapshot()));
+    let rx_sock = node_sock.try_clone().expect("clone");
+    rx_sock.set_nonblocking(true).expect("non-blocking");
+    let mut receiver = Receiver::new(rx_sock, endpoint, slot.clone());
+    let (queue_tx, queue_rx) = crossbeam_channel::bounded(PLANT_QUEUE);
+    let dropped = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let plant_rx = bridge.try_clone().expect("clone");
+    plant_rx.set_nonblocking(true).expect("non-blocking");
+    let mut plant_receiver = PlantReceiver::new(plant_rx, queue_tx, dropped.clone());
+    let io = PlantIo::new(bridge, queue_rx, Vec::new()).expect("io");
+    let mut node = NodeTick::new(core, node_sock, slot, rows, events_tx).expect("node").with_plant(io);
+    let mut buf = [0u8; MAX_DATAGRAM];
+    let mut cmd = [0u8; wire::MAX_LEN];
+    let (mut counted, mut allocations) = (0u64, 0u64);
+    let mut late: Option<(usize, [u8; wire::MAX_LEN])> = None;
+    for k in 0..3000u64 {
+        let n = slave_datagram::<3>(Kind::SlaveState, k, None, &mut buf);
+        peer.send_to(&buf[..n], node_addr).expect("send");
+        let slot = TickSlot { index: k, deadline_ns: k * PERIOD_NS, lateness_ns: 1_000, skipped: 0 };
+        let now = k * PERIOD_NS + 1_000;
+        // Replies "arrive" 100 us after the last tick; the late one held back arrives now.
+        let arrived = now - PERIOD_NS + 100_000;
+        let receive = |receiver: &mut Receiver<3>, plant: &mut PlantReceiver| {
+            while receiver.receive_one(|| now) {}
+            while plant.receive_one(|| arrived) {}
+        };
+        let work = |node: &mut NodeTick<3, teleop_core::Phantom>| node.tick(slot, now);
+        if k >= 500 {
+            let ((), n) = counting(|| {
+                receive(&mut receiver, &mut plant_receiver);
+                work(&mut node)
+            });
+            allocations += n;
+            counted += 1;
+        } else {
+            receive(&mut receiver, &mut plant_receiver);
+            work(&mut node);
+        }
+        // The plant: the command of this tick, answered (every 50th after the next tick).
+        let (len, _) = plant.recv_from(&mut cmd).expect("a servo_jf");
+        let Ok(Message::ServoJf { header: h, .. }) = wire::decode(&cmd[..len]) else { panic!("not a servo_jf") };
+        assert_eq!(h.seq, k);
+        let mut reply = [0u8; wire::MAX_LEN];
+        let q = [0.1 + 1e-5 * k as f64, 0.1, -0.1];
+        let n = wire::encode_measured_js(&mut reply, header(PlantKind::MeasuredJs, k), &q, &[0.005; 3], &[0.0; 3])
+            .expect("reply");
+        if let Some((n, bytes)) = late.take() {
+            plant.send_to(&bytes[..n], bridge_addr).expect("send");
+        }
+        if k % 50 == 49 {
+            late = Some((n, reply));
+        } else {
+            plant.send_to(&reply[..n], bridge_addr).expect("send");
+        }
+        while events.try_recv().is_ok() {}
+    }
+    assert_eq!(allocations, 0, "{allocations} allocations in {counted} ticks with an external plant");
+    let summary = node.summary(receiver.endpoint());
+    let c = summary.plant.expect("external").counters;
+    assert_eq!(c.commands_sent, 3000);
+    assert!(c.replies > 2900 && c.late >= 50 && c.missing >= 59, "{c:?}");
+    assert_eq!(dropped.load(std::sync::atomic::Ordering::Relaxed), 0);
+    drop(node);
+    assert_eq!(writer.join().expect("writer thread").expect("writer io"), 3000);
+}

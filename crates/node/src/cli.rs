@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use clap::Parser;
 use teleop_core::SideName;
 use teleop_rt::{RuntimeArgs, RuntimeArgsError, RuntimeDefaults};
-use teleop_scenario::{ConfigError, Registry, Scenario};
+use teleop_scenario::{ConfigError, PlantSource, Registry, Scenario};
 use teleop_wire::{load_key, KeyError};
 
 use crate::node::NodeOptions;
@@ -50,6 +50,12 @@ pub struct NodeArgs {
     pub key_file: Option<PathBuf>,
     #[command(flatten)]
     pub recording: teleop_live::RecordingArgs,
+    /// Where this side's robot runs: `builtin` (the model of docs/MODEL.md) or
+    /// `external:HOST:PORT`, a process serving the plant bridge (PLANT-BRIDGE.md), such as
+    /// scripts/mujoco_plant.py. Default: the scenario's `[master.plant]` / `[slave.plant]`, else
+    /// builtin.
+    #[arg(long, value_parser = PlantSource::parse_flag)]
+    pub plant: Option<PlantSource>,
 }
 
 /// A node's options are unusable (exit code 2 in the front ends).
@@ -65,6 +71,8 @@ pub enum NodeArgsError {
     PeerUnspecified(SocketAddr),
     #[error(transparent)]
     Key(#[from] KeyError),
+    #[error("--plant external: the scenario gives the {0} a sensor model ({0}.sensor), which is of the built-in plant; an external plant's measurements are its own")]
+    SensorWithExternalPlant(&'static str),
 }
 
 impl NodeArgs {
@@ -90,8 +98,17 @@ impl NodeArgs {
             Some(p) => Some(load_key(p)?),
             None => None,
         };
+        let plant = self.plant.unwrap_or_else(|| scenario.plant(role).clone());
+        let raw_side = match role {
+            SideName::Master => &scenario.raw.master,
+            SideName::Slave => &scenario.raw.slave,
+        };
+        if plant.is_external() && raw_side.sensor.is_some() {
+            return Err(NodeArgsError::SensorWithExternalPlant(role.as_str()));
+        }
         Ok(NodeOptions {
             role,
+            plant,
             scenario,
             controller,
             bind: self.bind,

@@ -20,6 +20,7 @@ pub mod columns;
 pub mod endpoint;
 pub mod link;
 pub mod node;
+pub mod plant;
 pub mod plausible;
 pub mod receiver;
 pub mod recording;
@@ -35,6 +36,7 @@ pub use endpoint::{
 };
 pub use link::Link;
 pub use node::{run, NodeOptions, NodeTick};
+pub use plant::{ExternalPlant, PlantSummary};
 pub use plausible::{Bounds, StateField, Violation};
 pub use summary::{NodeSummary, OwnStateImplausible, TickSummary};
 pub use teleop_core::SideName;

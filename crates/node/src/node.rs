@@ -7,20 +7,22 @@
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
+use teleop_bridge::{Handled, PlantLink};
 use teleop_core::SideName;
 use teleop_record::RowSender;
 use teleop_rt::settings;
 use teleop_rt::{Clock, FixedRate, MonotonicClock, RtStatus, Runtime, TickSlot};
-use teleop_scenario::{RobotKind, Scenario, Sides, WithRobot};
+use teleop_scenario::{ExternalPlantSpec, PlantSource, RobotKind, Scenario, Sides, WithRobot};
 use teleop_wire::{Key, MAX_DATAGRAM};
 
 use crate::endpoint::Endpoint;
 use crate::link::{HeardSlot, Link, Receiver as LinkReceiver, StopOnDrop};
+use crate::plant::{ExternalPlant, PlantDatagram, PlantReceiver, PLANT_QUEUE};
 use crate::summary::{NodeSummary, NODE_SUMMARY_SCHEMA_VERSION};
 use crate::tick::{CoreConfig, NodeCore};
 use crate::watchdog::LinkState;
@@ -45,6 +47,8 @@ pub struct NodeOptions {
     pub key: Option<Key>,
     /// `--mcap`, `--live` (see [`crate::recording`]).
     pub recording: teleop_live::RecordingArgs,
+    /// Where this side's robot runs (the built-in model, or a process serving the plant bridge).
+    pub plant: PlantSource,
 }
 
 /// A node could not run.
@@ -66,6 +70,36 @@ pub enum NodeError {
     TickThread,
     #[error("the receiver thread panicked")]
     ReceiverThread,
+    #[error("external plant at {address}: {reason}")]
+    PlantConfig { address: SocketAddr, reason: String },
+    #[error("external plant at {address}: {refusal}; the node does not start")]
+    PlantRefused { address: SocketAddr, refusal: teleop_bridge::Refusal },
+    #[error(
+        "external plant at {address}: no answer to {hellos} hellos in {waited_s:.1} s (is the plant running and \
+         listening there? connect_timeout_s of [{role}.plant] sets the wait)"
+    )]
+    PlantUnreachable { address: SocketAddr, hellos: u64, waited_s: f64, role: &'static str },
+}
+
+/// The shell's handle on the bridge socket: the tick sends through it, the plant receiver thread
+/// queues what arrives.
+#[derive(Debug)]
+pub struct PlantIo {
+    socket: UdpSocket,
+    queue: Receiver<PlantDatagram>,
+    /// The hello the plant welcomed, sent again to keep the session alive until the first tick.
+    hello: Vec<u8>,
+    send_errors: u64,
+}
+
+impl PlantIo {
+    /// The tick's handle: `socket` (a handle of the bridge socket, connected to the plant; set
+    /// non-blocking here), datagrams from `queue`; `hello` keeps the session alive before the
+    /// start.
+    pub fn new(socket: UdpSocket, queue: Receiver<PlantDatagram>, hello: Vec<u8>) -> std::io::Result<Self> {
+        socket.set_nonblocking(true)?;
+        Ok(PlantIo { socket, queue, hello, send_errors: 0 })
+    }
 }
 
 /// A node's core with its socket, the slot its receiver thread fills and its queues: what the
@@ -79,6 +113,7 @@ pub struct NodeTick<const N: usize, R> {
     rows: RowSender,
     events: Sender<Event>,
     dropped_events: u64,
+    plant: Option<PlantIo>,
 }
 
 impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
@@ -91,7 +126,43 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
         rows: RowSender,
         events: Sender<Event>,
     ) -> std::io::Result<Self> {
-        Ok(NodeTick { core, link: Link::new(socket)?, heard, tx: [0; MAX_DATAGRAM], rows, events, dropped_events: 0 })
+        Ok(NodeTick {
+            core,
+            link: Link::new(socket)?,
+            heard,
+            tx: [0; MAX_DATAGRAM],
+            rows,
+            events,
+            dropped_events: 0,
+            plant: None,
+        })
+    }
+
+    /// With the core's external plant reached through `io`.
+    pub fn with_plant(mut self, io: PlantIo) -> Self {
+        self.plant = Some(io);
+        self
+    }
+
+    /// Until `start_at` is 150 ms away, say hello to the plant every 100 ms (its session stays
+    /// alive: a plant may end one that has sent nothing for 1 s). Before the real-time loop.
+    pub fn keep_plant_alive(&mut self, start_at: Option<SystemTime>) {
+        let (Some(p), Some(at)) = (&self.plant, start_at) else { return };
+        loop {
+            let Ok(left) = at.duration_since(SystemTime::now()) else { return };
+            if left <= Duration::from_millis(150) {
+                return;
+            }
+            let _ = p.socket.send(&p.hello);
+            std::thread::sleep(Duration::from_millis(100).min(left - Duration::from_millis(150)));
+        }
+    }
+
+    /// The bye to the plant at the end of the run, at `now_ns`.
+    pub fn plant_bye(&mut self, now_ns: u64) {
+        if let (Some(io), Some(p)) = (&self.plant, self.core.external_plant_mut()) {
+            let _ = io.socket.send(p.bye(now_ns));
+        }
     }
 
     /// One deadline at `now_ns`: what the receiver thread heard since the last one (or, if it
@@ -99,8 +170,21 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
     /// datagram to the socket, its row to the writer, its events to the log thread (a full queue
     /// drops and counts).
     pub fn tick(&mut self, slot: TickSlot, now_ns: u64) {
+        if let Some(p) = &self.plant {
+            // What the plant sent since the last tick, each judged at its arrival (at most a
+            // queue's worth: a flood waits for the next tick).
+            for _ in 0..PLANT_QUEUE {
+                let Ok(d) = p.queue.try_recv() else { break };
+                self.core.plant_handle(d.at_ns, &d.bytes[..d.len]);
+            }
+        }
         let heard = self.heard.try_take().unwrap_or_else(|| self.core.heard().without_news());
         let out = self.core.tick(slot, now_ns, heard, &mut self.tx);
+        if let (Some(p), Some(d)) = (&mut self.plant, self.core.plant_datagram()) {
+            if p.socket.send(d).is_err() {
+                p.send_errors += 1;
+            }
+        }
         if let Some(t) = out.transmit {
             let delivered = self.link.send(&self.tx[..t.len], t.destination);
             self.core.record_send(delivered);
@@ -118,7 +202,11 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
     /// The summary's tracking and timing part, with the receiving half's counters (allocates:
     /// call it after the run).
     pub fn summary(&self, endpoint: &Endpoint<N>) -> crate::summary::TickSummary {
-        self.core.summary(Some(endpoint), self.rows.dropped(), self.dropped_events)
+        let mut s = self.core.summary(Some(endpoint), self.rows.dropped(), self.dropped_events);
+        if let (Some(summary), Some(io)) = (&mut s.plant, &self.plant) {
+            summary.send_errors = io.send_errors;
+        }
+        s
     }
 }
 
@@ -172,7 +260,13 @@ fn run_with<const N: usize, R: RobotKind<N>>(
         accept_from: opts.accept_from,
         key: opts.key.clone(),
     };
-    let (core, endpoint) = NodeCore::<N, R>::new(s, sides, controller, config);
+    let (mut core, endpoint) = NodeCore::<N, R>::new(s, sides, controller, config);
+    let mut plant_parts = None;
+    if let PlantSource::External(spec) = &opts.plant {
+        let (link, socket, hello) = connect_plant::<N>(spec, s, session_id, opts.role)?;
+        core = core.with_external_plant(ExternalPlant::new(link, spec.address, s.period_s()));
+        plant_parts = Some((socket, hello));
+    }
     let header = core.columns().header();
     let layout = core.columns().layout("t", crate::recording::live_every(s.rate_hz))?;
     let recording = crate::recording::open(&opts, layout, session_id)?;
@@ -213,9 +307,25 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     let slot = Arc::new(HeardSlot::new(endpoint.snapshot()));
     let receiver = LinkReceiver::new(socket.try_clone()?, endpoint, slot.clone());
     let stats_socket = socket.try_clone()?;
-    let node = NodeTick::new(core, socket, slot, rows, events_tx)?;
+    let mut node = NodeTick::new(core, socket, slot, rows, events_tx)?;
     let receiver_stop = Arc::new(AtomicBool::new(false));
     let (origin_tx, origin_rx) = bounded::<std::time::Instant>(1);
+    let plant_dropped = Arc::new(AtomicU64::new(0));
+    let (plant_origin_tx, plant_origin_rx) = bounded::<std::time::Instant>(1);
+    let plant_thread = match plant_parts {
+        None => None,
+        Some((socket, hello)) => {
+            let (queue_tx, queue_rx) = bounded::<PlantDatagram>(PLANT_QUEUE);
+            let mut receiver = PlantReceiver::new(socket.try_clone()?, queue_tx, plant_dropped.clone());
+            node = node.with_plant(PlantIo::new(socket, queue_rx, hello)?);
+            let stop = receiver_stop.clone();
+            Some(std::thread::Builder::new().name(format!("{}-plant-rx", role.as_str())).spawn(move || {
+                let Ok(origin) = plant_origin_rx.recv() else { return };
+                receiver.discard_queued();
+                receiver.run(&MonotonicClock::starting_at(origin), &stop);
+            })?)
+        }
+    };
     let receiver_thread = {
         let stop = receiver_stop.clone();
         std::thread::Builder::new().name(format!("{}-rx", role.as_str())).spawn(move || -> Option<Endpoint<N>> {
@@ -239,8 +349,10 @@ fn run_with<const N: usize, R: RobotKind<N>>(
             let status = settings::apply(rt_mode, prio, cpu, fair_slice_ns)?;
             let _ = status_tx.try_send(status.clone());
             let mut node = node;
+            node.keep_plant_alive(start_at);
             let origin = teleop_rt::timing::wait_until(start_at);
             let _ = origin_tx.send(origin);
+            let _ = plant_origin_tx.send(origin);
             let clock = MonotonicClock::starting_at(origin);
             let mut rate = FixedRate::new(period_ns, spin_ns);
             while !stop.load(Ordering::Relaxed) && !node.core.failed() {
@@ -251,6 +363,7 @@ fn run_with<const N: usize, R: RobotKind<N>>(
                 node.tick(slot, clock.now_ns());
             }
             settings::back_to_normal();
+            node.plant_bye(clock.now_ns());
             Ok((node, status, stop.load(Ordering::Relaxed)))
         },
     )?;
@@ -262,6 +375,9 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     }
     let joined = tick_thread.join();
     let endpoint = receiver_thread.join();
+    if let Some(t) = plant_thread {
+        t.join().map_err(|_| NodeError::ReceiverThread)?;
+    }
     let (node, status, stopped_by_signal) = match joined {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => return Err(NodeError::Rt(e)),
@@ -269,6 +385,9 @@ fn run_with<const N: usize, R: RobotKind<N>>(
     };
     let endpoint = endpoint.ok().flatten().ok_or(NodeError::ReceiverThread)?;
     let mut tick = node.summary(&endpoint);
+    if let Some(p) = &mut tick.plant {
+        p.queue_dropped = plant_dropped.load(Ordering::Relaxed);
+    }
     tick.packets.kernel_drops = teleop_rt::udp::kernel_drops(&stats_socket);
     let NodeTick { rows, events, .. } = node;
     drop(rows);
@@ -303,6 +422,63 @@ fn run_with<const N: usize, R: RobotKind<N>>(
         std::fs::read(&path)
     })?;
     Ok(summary)
+}
+
+/// Say hello to the external plant of `spec` until it welcomes (the bridge's link, the socket
+/// connected to the plant, and the hello it welcomed), refuses, or `connect_timeout_s` passes.
+/// The robot's joint names and the scenario's period are what the plant must have.
+fn connect_plant<const N: usize>(
+    spec: &ExternalPlantSpec,
+    s: &Scenario,
+    session_id: u64,
+    role: SideName,
+) -> Result<(PlantLink<N>, UdpSocket, Vec<u8>), NodeError> {
+    let address = spec.address;
+    let cfg = crate::plant::link_config(spec, s.joint_names.clone(), s.period_us * 1000);
+    let session = ((session_id >> 32) as u32 ^ session_id as u32).max(1);
+    let mut link =
+        PlantLink::<N>::new(cfg, session).map_err(|e| NodeError::PlantConfig { address, reason: e.to_string() })?;
+    let any: SocketAddr = if address.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
+    let socket = UdpSocket::bind(any)?;
+    socket.connect(address)?;
+    socket.set_read_timeout(Some(Duration::from_millis(20)))?;
+    tracing::info!(role = role.as_str(), plant = %address, joints = N, "connecting to the external plant");
+    let start = Instant::now();
+    let now_ns = || start.elapsed().as_nanos() as u64;
+    let mut tx = [0u8; teleop_bridge::wire::MAX_LEN];
+    let mut rx = [0u8; teleop_bridge::wire::MAX_LEN];
+    let mut hello = Vec::new();
+    loop {
+        if let Some(len) =
+            link.poll_hello(now_ns(), &mut tx).map_err(|e| NodeError::PlantConfig { address, reason: e.to_string() })?
+        {
+            hello = tx[..len].to_vec();
+            // Refused while the plant is not up yet (ICMP): the next hello tries again.
+            let _ = socket.send(&hello);
+        }
+        if let Ok(len) = socket.recv(&mut rx) {
+            match link.handle(now_ns(), &rx[..len]) {
+                Handled::Welcomed => {
+                    tracing::info!(role = role.as_str(), plant = %address, "external plant welcomed the node");
+                    return Ok((link, socket, hello));
+                }
+                Handled::Refused => {
+                    let refusal = link.refusal().cloned().unwrap_or(teleop_bridge::Refusal::Mismatch {
+                        what: "handshake",
+                        ours: String::new(),
+                        theirs: String::new(),
+                    });
+                    return Err(NodeError::PlantRefused { address, refusal });
+                }
+                _ => {}
+            }
+        }
+        let waited_s = start.elapsed().as_secs_f64();
+        if waited_s > spec.connect_timeout_s {
+            let hellos = link.counters().hellos_sent;
+            return Err(NodeError::PlantUnreachable { address, hellos, waited_s, role: role.as_str() });
+        }
+    }
 }
 
 /// The log thread: turns tick events into tracing records, at most one line per reason per second.
@@ -362,6 +538,12 @@ fn log_events(role: SideName, rx: Receiver<Event>, mut recording: Option<crate::
             Event::PeerSession { id } => tracing::info!(role, session = format_args!("{id:016x}"), "peer session"),
             Event::FirstSample { tick } => tracing::info!(role, tick, "first remote sample"),
             Event::PlantFailure { tick } => tracing::error!(role, tick, "plant failed numerically; stopping"),
+            Event::PlantLost { tick } => tracing::error!(
+                role,
+                tick,
+                "external plant lost: no reply in time for more than hold_limit ticks; safe until it answers again"
+            ),
+            Event::PlantBack { tick } => tracing::warn!(role, tick, "external plant answers again; recovering"),
             Event::Link(t) => {
                 let level_safe = t.to == LinkState::Safe;
                 if level_safe {

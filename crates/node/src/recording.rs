@@ -172,6 +172,8 @@ impl EventTap {
             }
             Event::FirstSample { tick } => (Some(tick), json!({ "kind": "first_sample" }), None),
             Event::PlantFailure { tick } => (Some(tick), json!({ "kind": "plant_failure" }), None),
+            Event::PlantLost { tick } => (Some(tick), json!({ "kind": "plant_lost" }), None),
+            Event::PlantBack { tick } => (Some(tick), json!({ "kind": "plant_back" }), None),
             Event::Link(t) => {
                 (Some(t.tick), json!({ "kind": "link", "from": t.from.as_str(), "to": t.to.as_str() }), None)
             }

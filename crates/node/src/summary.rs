@@ -99,6 +99,10 @@ pub struct TickSummary {
     /// The wave channel's accounts at this receiver at the end of the run (wave controller only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wave_channel: Option<WaveChannel>,
+    /// The external plant's bridge (PLANT-BRIDGE.md, "Counters"); absent with the built-in
+    /// plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<crate::plant::PlantSummary>,
 }
 
 /// A wave node's channel accounts per joint (J) at the end of the run. Two directions meet here:
@@ -362,6 +366,28 @@ mod tests {
                 dropped_log_events: 0,
                 plant_failed: false,
                 wave_channel: None,
+                plant: match role {
+                    SideName::Master => None,
+                    SideName::Slave => Some(crate::plant::PlantSummary {
+                        kind: "external".into(),
+                        address: "127.0.0.1:9870".into(),
+                        counters: teleop_bridge::Counters {
+                            hellos_sent: 2,
+                            commands_sent: 10_000,
+                            replies: 9_990,
+                            missing: 9,
+                            late: 8,
+                            losses: 1,
+                            recoveries: 1,
+                            ..Default::default()
+                        },
+                        round_trip_us: LatencySummary { p50: 80.5, p99: 310.0, p999: 900.0, max: 1700.0, count: 9_990 },
+                        final_phase: "running".into(),
+                        queue_dropped: 0,
+                        send_errors: 3,
+                        encode_errors: 0,
+                    }),
+                },
                 own_state_implausible: match role {
                     SideName::Master => None,
                     SideName::Slave => Some(OwnStateImplausible {
@@ -488,6 +514,7 @@ mod tests {
             "own_state_implausible",
             "packets",
             "peer",
+            "plant",
             "plant_failed",
             "rate_hz",
             "rms_error_slave_rad",

@@ -36,6 +36,7 @@ use teleop_wire::{Key, Kind};
 
 use crate::columns::{columns, NodeRow};
 use crate::endpoint::{Endpoint, Heard, LinkConfig, Outbox, Received, Reject, Transmit};
+use crate::plant::ExternalPlant;
 use crate::plausible::{Bounds, StateField};
 use crate::summary::{OwnStateImplausible, TickSummary, TrackingError, WaveChannel};
 use crate::watchdog::{Action, Thresholds, Transition, Watchdog};
@@ -83,11 +84,19 @@ pub enum Event {
     PlantFailure {
         tick: u64,
     },
+    /// The external plant missed more than `hold_limit` replies in a row: the node is safe.
+    PlantLost {
+        tick: u64,
+    },
+    /// A reply in time again after [`Event::PlantLost`].
+    PlantBack {
+        tick: u64,
+    },
     Link(Transition),
 }
 
 /// Most events one tick can raise (one of each kind, two link transitions).
-pub const MAX_EVENTS: usize = 10;
+pub const MAX_EVENTS: usize = 11;
 
 /// The events of one tick, in the order they happened; fixed capacity, no allocation.
 #[derive(Debug, Clone, Copy, Default)]
@@ -170,6 +179,8 @@ pub struct NodeCore<const N: usize, R> {
     first_sample_logged: bool,
     failed: bool,
     own_implausible: Option<OwnStateImplausible>,
+    /// The plant in another process, if the node has one (else the side's built-in model).
+    plant: Option<ExternalPlant<N>>,
 }
 
 impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
@@ -226,8 +237,37 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             first_sample_logged: false,
             failed: false,
             own_implausible: None,
+            plant: None,
         };
         (core, endpoint)
+    }
+
+    /// This core driving `plant`, a plant in another process the shell has connected (welcomed),
+    /// instead of the side's built-in model: each tick takes the plant's state and sends it the
+    /// torque ([`NodeCore::plant_datagram`]).
+    pub fn with_external_plant(mut self, plant: ExternalPlant<N>) -> Self {
+        self.plant = Some(plant);
+        self
+    }
+
+    /// A datagram from the external plant, arrived at `at_ns` (`None` without one).
+    pub fn plant_handle(&mut self, at_ns: u64, bytes: &[u8]) -> Option<teleop_bridge::Handled> {
+        self.plant.as_mut().map(|p| p.handle(at_ns, bytes))
+    }
+
+    /// The `servo_jf` of the last tick, to send to the external plant (`None` without one).
+    pub fn plant_datagram(&self) -> Option<&[u8]> {
+        self.plant.as_ref().map(|p| p.datagram()).filter(|d| !d.is_empty())
+    }
+
+    /// The external plant, if any.
+    pub fn external_plant(&self) -> Option<&ExternalPlant<N>> {
+        self.plant.as_ref()
+    }
+
+    /// The external plant, if any, for its bye.
+    pub fn external_plant_mut(&mut self) -> Option<&mut ExternalPlant<N>> {
+        self.plant.as_mut()
     }
 
     /// This core with its endpoint on the same thread ([`NodeCore::handle`],
@@ -277,7 +317,8 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 skipped: slot.skipped,
                 lateness_us: slot.lateness_ns / 1000,
             });
-            for j in 0..slot.skipped {
+            // An external plant holds the last torque itself (a simulator in lock-step waits).
+            for j in (0..slot.skipped).filter(|_| self.plant.is_none()) {
                 let tj = (slot.index - slot.skipped + j) as f64 * self.dt;
                 if self.side.coast(tj, &self.last_tau).is_err() {
                     self.fail(slot.index, &mut out);
@@ -304,6 +345,25 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
             self.first_sample_logged = true;
             out.events.push(Event::FirstSample { tick: slot.index });
         }
+        // An external plant's state for this tick (the reply to the last command, or held).
+        let mut plant_lost = false;
+        let mut measured_qdd = Vector::<N>::zeros();
+        if let Some(p) = &mut self.plant {
+            match p.settle(slot.index, now_ns) {
+                Some(taken) => {
+                    self.side.measured(taken.state);
+                    measured_qdd = taken.qdd;
+                    plant_lost = taken.lost;
+                    match taken.changed {
+                        Some(true) => out.events.push(Event::PlantLost { tick: slot.index }),
+                        Some(false) => out.events.push(Event::PlantBack { tick: slot.index }),
+                        None => {}
+                    }
+                }
+                // Not welcomed (the shell starts ticking only after a welcome): no state to use.
+                None => plant_lost = true,
+            }
+        }
         let own = self.side.sample();
         if self.own_implausible.is_none() {
             if let Err(v) = self.bounds.check(own.q.as_slice(), own.qd.as_slice()) {
@@ -321,7 +381,11 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 }
             }
         }
-        let (action, change) = self.watchdog.step(slot.index, poll.fresh);
+        let (action, change) = if plant_lost {
+            self.watchdog.step_safe(slot.index, poll.fresh)
+        } else {
+            self.watchdog.step(slot.index, poll.fresh)
+        };
         if let Some(c) = change {
             out.events.push(Event::Link(c));
         }
@@ -336,12 +400,19 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         // clock, s).
         let send_time = heard.remote_timestamp_ns.map(|ns| ns as f64 * 1e-9);
         let remote = Remote::new(heard.remote, send_time);
-        let step = match self.side.step(t, &remote, drive) {
-            Ok(s) => s,
-            Err(_) => {
-                self.fail(slot.index, &mut out);
-                return out;
+        let step = match &mut self.plant {
+            Some(p) => {
+                let step = self.side.step_measured(t, &remote, drive, &measured_qdd);
+                p.command(slot.index, now_ns, &step.record.command.tau);
+                step
             }
+            None => match self.side.step(t, &remote, drive) {
+                Ok(s) => s,
+                Err(_) => {
+                    self.fail(slot.index, &mut out);
+                    return out;
+                }
+            },
         };
         out.transmit = self.outbox.transmit(&step.sent, step.sent_energy.as_ref(), now_ns, &heard, tx);
         let record = step.record;
@@ -447,6 +518,7 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 reservoir_j: e.reservoir.as_slice().to_vec(),
                 wave_bound: self.side.wave_bound().filter(|b| b.is_finite()),
             }),
+            plant: self.plant.as_ref().map(|p| p.summary(0)),
         }
     }
 }

@@ -195,6 +195,19 @@ impl Watchdog {
         (action, change)
     }
 
+    /// Tick `tick` while something other than the link forbids control (the external plant is
+    /// lost, PLANT-BRIDGE.md): safe for this tick, told whether a fresh remote sample arrived in
+    /// it. Once such ticks end, [`Watchdog::step`] recovers on fresh samples as after a link
+    /// loss. The transition to safe, if this tick made it.
+    pub fn step_safe(&mut self, tick: u64, fresh: bool) -> (Action, Option<Transition>) {
+        if fresh {
+            self.last_fresh = Some(tick);
+        }
+        let change = if self.state == LinkState::Safe { None } else { self.go(tick, LinkState::Safe) };
+        self.ticks_in[LinkState::Safe as usize] += 1;
+        (Action::Safe, change)
+    }
+
     /// Counts and time per state and the first transitions, for `summary.json`.
     pub fn summary(&self, period_s: f64) -> LinkSummary {
         LinkSummary {
@@ -298,6 +311,23 @@ mod tests {
             }
         }
         assert_eq!(w.state(), LinkState::Tracking);
+    }
+
+    #[test]
+    fn safe_while_the_plant_is_lost_then_recovering() {
+        let mut w = Watchdog::new(th());
+        let mut to = Vec::new();
+        for k in 0..400u64 {
+            // The link stays fresh throughout; the plant is lost over ticks 100..150.
+            let (action, c) = if (100..150).contains(&k) { w.step_safe(k, true) } else { w.step(k, true) };
+            if (100..150).contains(&k) {
+                assert_eq!(action, Action::Safe, "tick {k}");
+            }
+            to.extend(c.map(|c| (c.tick, c.to)));
+        }
+        assert_eq!(to, vec![(100, LinkState::Safe), (150, LinkState::Recovering), (200, LinkState::Tracking)]);
+        let s = w.summary(0.002);
+        assert_eq!((s.states.safe.ticks, s.states.safe.entries), (50, 1));
     }
 
     #[test]

@@ -10,6 +10,7 @@
 mod build;
 mod controllers;
 mod delay;
+mod plant;
 mod raw;
 pub mod registry;
 mod sensor;
@@ -22,6 +23,7 @@ pub use controllers::{
     RawWave, Wave,
 };
 pub use delay::{DelaySpec, DelaySpecError};
+pub use plant::{ExternalPlantSpec, PlantSource, RawPlant};
 pub use raw::*;
 pub use registry::{
     CheckContext, Configured, ControllerColumn, ControllerDef, Registry, RobotKind, Runner, SideContext, Table,

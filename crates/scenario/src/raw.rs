@@ -451,6 +451,9 @@ pub struct RawSide {
     /// The side's sensors (`crate::sensor`); absent: perfect sensors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor: Option<crate::sensor::RawSensor>,
+    /// Where the side's plant runs (`crate::plant`); absent: the built-in model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<crate::plant::RawPlant>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]

@@ -10,6 +10,7 @@ use teleop_core::plant::{Exogenous, Friction, Impedance, Payload, PlantConfig, P
 use teleop_core::robot::{Phantom, PhantomGeometry, Robot, Segment};
 use teleop_core::{PlanarArm, SideName, Vector};
 
+use crate::plant::PlantSource;
 use crate::urdf::AnyChain;
 
 use crate::raw::*;
@@ -153,6 +154,13 @@ pub struct Scenario {
     pub registry: Registry,
     pub link: LinkSpec,
     pub plausibility: PlausibilitySpec,
+    /// The robot's joint names, base to tip: a URDF's moving joints, `j1`, `j2`, ... for the
+    /// built-in models (what an external plant must have, PLANT-BRIDGE.md).
+    pub joint_names: Vec<String>,
+    /// Where the master's plant runs (`[master.plant]`).
+    pub master_plant: PlantSource,
+    /// Where the slave's plant runs (`[slave.plant]`).
+    pub slave_plant: PlantSource,
     /// The schema's fields as parsed (flags applied).
     pub raw: RawScenario,
     /// The whole scenario as run (flags and defaults applied, every controller table included),
@@ -165,6 +173,30 @@ impl Scenario {
     /// Tick period (s).
     pub fn period_s(&self) -> f64 {
         self.period_us as f64 * 1e-6
+    }
+
+    /// Where `side`'s plant runs.
+    pub fn plant(&self, side: SideName) -> &PlantSource {
+        match side {
+            SideName::Master => &self.master_plant,
+            SideName::Slave => &self.slave_plant,
+        }
+    }
+
+    /// An error naming the first side whose plant is external (`[master.plant]`,
+    /// `[slave.plant]`): the simulation integrates the built-in model of both sides and cannot
+    /// drive another process.
+    pub fn require_builtin_plants(&self) -> Result<(), ConfigError> {
+        match SideName::BOTH.into_iter().find(|&side| self.plant(side).is_external()) {
+            None => Ok(()),
+            Some(side) => Err(ConfigError {
+                file: self.source.clone(),
+                field: format!("{}.plant", side.as_str()),
+                reason: "an external plant runs only in the nodes (`master`, `slave`); the simulation integrates \
+                         the built-in model (remove the table, or set kind = \"builtin\")"
+                    .into(),
+            }),
+        }
     }
 
     /// Number of ticks in `duration_s`.
@@ -282,6 +314,7 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
     let dt = period_us as f64 * 1e-6;
     let delay_master_to_slave = delay("delays.master_to_slave", &raw.delays.master_to_slave, file)?;
     let delay_slave_to_master = delay("delays.slave_to_master", &raw.delays.slave_to_master, file)?;
+    let mut urdf_names = None;
     let setup = match &raw.robot {
         RawRobot::Phantom(p) => {
             let robot = phantom(&v, p)?;
@@ -291,9 +324,25 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
             let robot = planar(&v, p)?;
             Setup::Planar(sides(&v, &raw, robot, robot.gravity)?)
         }
-        RawRobot::Urdf(u) => urdf_setup(&v, &raw, u, file)?,
+        RawRobot::Urdf(u) => {
+            let (setup, names) = urdf_setup(&v, &raw, u, file)?;
+            urdf_names = Some(names);
+            setup
+        }
     };
     let joints = setup.joints();
+    let joint_names = urdf_names.unwrap_or_else(|| (1..=joints).map(|i| format!("j{i}")).collect());
+    let mut plants = [PlantSource::Builtin, PlantSource::Builtin];
+    for (i, (name, side)) in [("master", &raw.master), ("slave", &raw.slave)].into_iter().enumerate() {
+        plants[i] = crate::plant::validate(&v, name, side.plant.as_ref(), period_us)?;
+        if plants[i].is_external() && side.sensor.is_some() {
+            return v.fail(
+                &format!("{name}.sensor"),
+                "a sensor model is of the built-in plant; an external plant's measurements are its own (remove                  the sensor table or the external plant)",
+            );
+        }
+    }
+    let [master_plant, slave_plant] = plants;
     let tau_max_per_joint_nm = match &raw.saturation.tau_max_nm {
         OneOrPerJoint::All(x) => vec![v.positive("saturation.tau_max_nm", *x)?; joints],
         OneOrPerJoint::PerJoint(list) => {
@@ -382,6 +431,9 @@ pub(crate) fn validate(parsed: Parsed<'_>, file: &Path, registry: &Registry) -> 
         registry: registry.clone(),
         link,
         plausibility,
+        joint_names,
+        master_plant,
+        slave_plant,
         raw,
         document,
     })
@@ -426,7 +478,8 @@ fn planar(v: &Checker, p: &RawPlanar) -> Result<PlanarArm, ConfigError> {
 }
 
 /// The sides of a robot from a URDF file.
-fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Result<Setup, ConfigError> {
+/// The setup of a URDF robot and its moving joints' names, base to tip.
+fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Result<(Setup, Vec<String>), ConfigError> {
     if u.urdf.trim().is_empty() {
         return v.fail("robot.urdf", "must name a URDF file");
     }
@@ -457,14 +510,16 @@ fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Resul
             Some(q) => Ok(c.with_home(&Vector::<N>::from(v.array::<N>("robot.home_q_rad", q, "one per joint")?))),
         }
     }
-    Ok(match loaded.chain {
-        AnyChain::J2(c) => Setup::Chain2(sides(v, raw, configured(v, u, c)?, gravity)?),
-        AnyChain::J6(c) => Setup::Chain6(sides(v, raw, configured(v, u, c)?, gravity)?),
-        AnyChain::J7(c) => Setup::Chain7(sides(v, raw, configured(v, u, c)?, gravity)?),
-        _ => {
-            return v.fail(
-                "robot.urdf",
-                format!(
+    let names = loaded.joint_names().into_iter().map(String::from).collect();
+    Ok((
+        match loaded.chain {
+            AnyChain::J2(c) => Setup::Chain2(sides(v, raw, configured(v, u, c)?, gravity)?),
+            AnyChain::J6(c) => Setup::Chain6(sides(v, raw, configured(v, u, c)?, gravity)?),
+            AnyChain::J7(c) => Setup::Chain7(sides(v, raw, configured(v, u, c)?, gravity)?),
+            _ => {
+                return v.fail(
+                    "robot.urdf",
+                    format!(
                     "{}: the chain from {:?} to {:?} has {} moving joints; a scenario's robot may have {:?} (`teleop \
                      robot` checks any chain of 1 to {})",
                     path.display(),
@@ -474,9 +529,11 @@ fn urdf_setup(v: &Checker, raw: &RawScenario, u: &RawUrdf, file: &Path) -> Resul
                     SCENARIO_CHAIN_JOINTS,
                     crate::urdf::MAX_CHAIN_JOINTS
                 ),
-            )
-        }
-    })
+                )
+            }
+        },
+        names,
+    ))
 }
 
 /// A delay table's profile, through the same [`RawDelay::resolve`] as a `--delay-*` flag; a

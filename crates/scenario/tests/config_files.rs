@@ -9,7 +9,8 @@
 use std::path::{Path, PathBuf};
 
 use teleop_scenario::{
-    ConfigError, PaperSides, PlausibilitySpec, RobotModel, Runner, Scenario, Setup, SideSpec, Sides, WithRobot,
+    ConfigError, PaperSides, PlantSource, PlausibilitySpec, RobotModel, Runner, Scenario, Setup, SideSpec, Sides,
+    WithRobot,
 };
 
 fn configs_dir() -> PathBuf {
@@ -716,4 +717,57 @@ fn the_echoed_document_is_the_scenario_again() {
     assert_eq!((again.duration_s, again.period_us), (3.5, 1000));
     assert_eq!(again.raw, s.raw);
     assert_eq!(again.controller_names(), s.controller_names());
+}
+
+/// `[slave.plant]`: the external plant's table, each field checked and named in its error;
+/// the simulation refuses a scenario that names one.
+#[test]
+fn plant_tables_are_checked_and_the_simulation_refuses_an_external_one() {
+    let base = comparison_text();
+    let with = |table: &str| format!("{base}\n[slave.plant]\n{table}\n");
+    let w = write_scenario(&with(
+        "kind = \"external\"\naddress = \"127.0.0.1:9870\"\nreply_deadline_ms = 1.5\nhold_limit = 20\nconnect_timeout_s = 3.0",
+    ));
+    let s = Scenario::load(&w.path).expect("loads");
+    let PlantSource::External(spec) = &s.slave_plant else { panic!("external: {:?}", s.slave_plant) };
+    assert_eq!(spec.address, "127.0.0.1:9870".parse().expect("addr"));
+    assert_eq!((spec.reply_deadline_ns, spec.hold_limit, spec.connect_timeout_s), (Some(1_500_000), 20, 3.0));
+    assert_eq!(s.master_plant, PlantSource::Builtin);
+    assert_eq!(s.joint_names, ["j1", "j2", "j3"]);
+    let err = s.require_builtin_plants().expect_err("the simulation refuses it");
+    check_error(&err, &w.path, "slave.plant", &["only in the nodes"]);
+    // A builtin table is the same as none.
+    let w = write_scenario(&with("kind = \"builtin\""));
+    assert!(Scenario::load(&w.path).expect("loads").require_builtin_plants().is_ok());
+    expect_error(&with("kind = \"external\""), "slave.plant.address", &["needs one"]);
+    expect_error(&with("kind = \"external\"\naddress = \"localhost\""), "slave.plant.address", &["HOST:PORT"]);
+    expect_error(
+        &with("kind = \"external\"\naddress = \"127.0.0.1:1\"\nreply_deadline_ms = 2.0"),
+        "slave.plant.reply_deadline_ms",
+        &["shorter than the tick period (2 ms)"],
+    );
+    expect_error(
+        &with("kind = \"external\"\naddress = \"127.0.0.1:1\"\nhold_limit = 0"),
+        "slave.plant.hold_limit",
+        &["at least 1"],
+    );
+    expect_error(&with("kind = \"mujoco\""), "slave.plant.kind", &["\"builtin\" or \"external\""]);
+    expect_error(&with("kind = \"builtin\"\naddress = \"127.0.0.1:1\""), "slave.plant.address", &["only to kind"]);
+    // A sensor model is of the built-in plant.
+    let sensors = std::fs::read_to_string(configs_dir().join("comparison-sensors.toml")).expect("reads");
+    expect_error(
+        &format!("{sensors}\n[slave.plant]\nkind = \"external\"\naddress = \"127.0.0.1:1\"\n"),
+        "slave.sensor",
+        &["external plant"],
+    );
+}
+
+/// A URDF robot's joint names are its moving joints' (what an external plant must serve).
+#[test]
+fn a_urdf_robots_joint_names_are_its_moving_joints() {
+    let s = Scenario::load(&configs_dir().join("ur5e-comparison.toml")).expect("loads");
+    assert_eq!(
+        s.joint_names,
+        ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    );
 }

@@ -210,6 +210,7 @@ impl SimRun {
 /// Check the gains and run a scenario with the controller named `controller`, keeping the rows in
 /// memory (see [`simulate_into`] for runs of any length).
 pub fn simulate(s: &Scenario, controller: &str) -> Result<SimRun, teleop_scenario::ConfigError> {
+    s.require_builtin_plants()?;
     let configured = s.require_controller(controller)?;
     let gains = s.check_gains(controller)?;
     let header = header_for(s, configured);
@@ -227,6 +228,7 @@ pub fn simulate_into(
     gains: &GainReport,
     sink: &mut dyn RowSink,
 ) -> std::io::Result<Summary> {
+    s.require_builtin_plants().map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string()))?;
     s.dispatch(Simulate { controller, gains, sink })
 }
 
