@@ -14,7 +14,11 @@
 # nodes' and the simulation's --rate-hz; default: the scenario's rate_hz), MCAP=0 (no MCAP
 # recordings; by default each process writes <out_dir>/<part>/recording.mcap and they are joined
 # into <out_dir>/run.mcap), LIVE=1 (Foxglove live view: master on ws://127.0.0.1:LIVE_PORT, default
-# 8765, slave on LIVE_PORT+1, proxy on LIVE_PORT+2).
+# 8765, slave on LIVE_PORT+1, proxy on LIVE_PORT+2), PLANT=mujoco (the slave's robot in MuJoCo:
+# scripts/mujoco_plant.py serves PLANT_MODEL, default robots/phantom-1.5a.xml, on UDP port
+# PORT_BASE+4 through the plant bridge, PLANT-BRIDGE.md; its log is <out_dir>/plant.log; PYTHON
+# is the interpreter with the `mujoco` package, default target/venv/bin/python if there, else
+# python3).
 set -euo pipefail
 
 if [ $# -ne 3 ]; then
@@ -34,6 +38,24 @@ master_port=$base
 slave_port=$((base + 1))
 proxy_m_port=$((base + 2))
 proxy_s_port=$((base + 3))
+
+plant_args=()
+plant_pid=
+if [ "${PLANT:-builtin}" = mujoco ]; then
+    py=${PYTHON:-}
+    if [ -z "$py" ]; then
+        if [ -x "$root/target/venv/bin/python" ]; then py="$root/target/venv/bin/python"; else py=python3; fi
+    fi
+    "$py" -c 'import mujoco' 2>/dev/null || {
+        echo "$0: PLANT=mujoco needs the mujoco package for $py (pip install mujoco, or set PYTHON)" >&2
+        exit 2
+    }
+    plant_model=${PLANT_MODEL:-$root/robots/phantom-1.5a.xml}
+    plant_port=$((base + 4))
+elif [ "${PLANT:-builtin}" != builtin ]; then
+    echo "$0: PLANT=${PLANT}: want builtin or mujoco" >&2
+    exit 2
+fi
 
 echo "== building ($profile)"
 (cd "$root" && cargo build --quiet --profile "$profile" --bins)
@@ -72,6 +94,17 @@ cpu_slave=$(( ncpu > 1 ? 1 : 0 ))
 # Shared t = 0 for the three processes, 1.5 s from now.
 start_ms=$(( $(date +%s%3N) + 1500 ))
 
+if [ -n "${plant_port:-}" ]; then
+    # The slave's initial posture, as the scenario gives it, is the plant's too.
+    q0=$("$py" -c 'import sys, tomllib; print(",".join(str(x) for x in tomllib.load(open(sys.argv[1], "rb"))["slave"]["initial_q_rad"]))' "$scenario")
+    plant_rate=${RATE_HZ:-$("$py" -c 'import sys, tomllib; print(tomllib.load(open(sys.argv[1], "rb"))["rate_hz"])' "$scenario")}
+    echo "== the slave's robot in MuJoCo: $plant_model on 127.0.0.1:$plant_port (log $out/plant.log)"
+    "$py" "$root/scripts/mujoco_plant.py" "$plant_model" --listen "127.0.0.1:$plant_port" --rate-hz "$plant_rate" \
+        --q0 "$q0" --once >"$out/plant.log" 2>&1 &
+    plant_pid=$!
+    plant_args=(--plant "external:127.0.0.1:$plant_port")
+fi
+
 echo "== starting delay-proxy, slave, master (t = 0 at unix ms $start_ms, ${duration} s)"
 "$bin/delay-proxy" "$scenario" \
     --listen-master "127.0.0.1:$proxy_m_port" --listen-slave "127.0.0.1:$proxy_s_port" \
@@ -81,14 +114,15 @@ echo "== starting delay-proxy, slave, master (t = 0 at unix ms $start_ms, ${dura
 proxy_pid=$!
 "$bin/slave" "$scenario" --bind "127.0.0.1:$slave_port" --peer "127.0.0.1:$proxy_s_port" \
     --out "$out/slave" --duration "$duration" --rt "$rt" --cpu "$cpu_slave" \
-    --start-at-unix-ms "$start_ms" "${key_args[@]}" "${rate_args[@]}" "${rec_slave[@]}" >"$out/slave.log" 2>&1 &
+    --start-at-unix-ms "$start_ms" "${key_args[@]}" "${rate_args[@]}" "${rec_slave[@]}" "${plant_args[@]}" \
+    >"$out/slave.log" 2>&1 &
 slave_pid=$!
 "$bin/master" "$scenario" --bind "127.0.0.1:$master_port" --peer "127.0.0.1:$proxy_m_port" \
     --out "$out/master" --duration "$duration" --rt "$rt" --cpu "$cpu_master" \
     --start-at-unix-ms "$start_ms" "${key_args[@]}" "${rate_args[@]}" "${rec_master[@]}" >"$out/master.log" 2>&1 &
 master_pid=$!
 
-cleanup() { kill "$master_pid" "$slave_pid" "$proxy_pid" 2>/dev/null || true; }
+cleanup() { kill "$master_pid" "$slave_pid" "$proxy_pid" $plant_pid 2>/dev/null || true; }
 trap cleanup INT TERM
 
 status=0
@@ -103,7 +137,14 @@ else
     wait "$proxy_pid" && echo "delay-proxy had already stopped" >&2 || echo "delay-proxy died during the run (exit $?; see $out/proxy.log)" >&2
 fi
 
-echo "== simulating the same scenario in-process for comparison"
+if [ -n "$plant_pid" ]; then
+    # The slave's bye ends the plant (--once); a plant still up after a second is stopped.
+    for _ in 1 2 3 4 5 6 7 8 9 10; do kill -0 "$plant_pid" 2>/dev/null || break; sleep 0.1; done
+    kill -TERM "$plant_pid" 2>/dev/null || true
+    wait "$plant_pid" 2>/dev/null || true
+fi
+
+echo "== simulating the same scenario in-process for comparison (the built-in plant)"
 sim_rec=()
 [ "${MCAP:-1}" = 1 ] && sim_rec=(--mcap "$out/sim/recording.mcap")
 "$bin/teleop" sim "$scenario" --duration "$duration" "${rate_args[@]}" --out "$out/sim" --allow-unproven-gains "${sim_rec[@]}" >/dev/null

@@ -300,7 +300,12 @@ fn random_forged_and_replayed_datagrams_are_rejected() {
         out,
         duration,
         ports,
-        TrioOptions { node_flags: &key_flags, proxy_flags: &proxy_flags, master_peer: Some(relay_addr) },
+        TrioOptions {
+            node_flags: &key_flags,
+            proxy_flags: &proxy_flags,
+            master_peer: Some(relay_addr),
+            ..Default::default()
+        },
     );
     // The first 500 datagrams of the master (1 s of them), then the largest delay of T_m (0.6 s)
     // and 0.2 s more: all of them have reached the slave, so a replayed copy is never first.

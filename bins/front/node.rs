@@ -16,9 +16,12 @@ pub fn run(role: SideName, args: NodeArgs, registry: &Registry) -> Result<(), Fa
     let stop = teleop_rt::stop_on_signals().map_err(|e| anyhow::anyhow!("cannot install a signal handler: {e}"))?;
     let out = opts.out_dir.clone();
     let summary = teleop_node::run(opts, stop).map_err(|e| match e {
-        NodeError::Bind { .. } | NodeError::Rt(_) | NodeError::OutDir { .. } | NodeError::Scenario(_) => {
-            Failure::usage(e)
-        }
+        NodeError::Bind { .. }
+        | NodeError::Rt(_)
+        | NodeError::OutDir { .. }
+        | NodeError::Scenario(_)
+        | NodeError::PlantConfig { .. }
+        | NodeError::PlantRefused { .. } => Failure::usage(e),
         e => Failure::from(e),
     })?;
     let t = &summary.tick;

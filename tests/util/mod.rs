@@ -23,7 +23,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 pub use guard::serial;
-pub use proc::{spawn_proxy, start_direct, start_in, Ports, Proc, Trio, TrioOptions, MASTER, PROXY};
+pub use proc::{
+    session_time_s, spawn_proxy, start_direct, start_direct_with, start_in, Ports, Proc, Trio, TrioOptions, MASTER,
+    PROXY,
+};
 pub use samples::Samples;
 pub use summary::{Comparison, NodeSummary, ProxySummary, SimSummary};
 

@@ -221,6 +221,8 @@ pub struct Trio {
 pub struct TrioOptions<'a> {
     pub proxy_flags: &'a [&'a str],
     pub node_flags: &'a [&'a str],
+    /// The slave's alone, after `node_flags`.
+    pub slave_flags: &'a [&'a str],
     /// Where the master sends instead of the proxy (a relay of the test).
     pub master_peer: Option<SocketAddr>,
 }
@@ -230,12 +232,13 @@ impl Trio {
     pub fn start(scenario: &Path, out: &Path, duration: f64, ports: Ports, opts: TrioOptions) -> Trio {
         let start_ms = start_in(600);
         let proxy = spawn_proxy(scenario, &ports, &out.join("proxy"), Some(start_ms), opts.proxy_flags, "proxy.log");
-        let node = |name, exe, bind, peer, dir: &str, cpu| {
-            let args = node_args(scenario, bind, peer, &out.join(dir), duration, start_ms, cpu, opts.node_flags);
+        let node = |name, exe, bind, peer, dir: &str, cpu, own: &[&str]| {
+            let flags: Vec<&str> = opts.node_flags.iter().chain(own).copied().collect();
+            let args = node_args(scenario, bind, peer, &out.join(dir), duration, start_ms, cpu, &flags);
             Proc::spawn(name, exe, &args, &out.join(format!("{dir}.log")))
         };
-        let slave = node("slave", SLAVE, ports.slave, ports.proxy_s, "slave", 1);
-        let master = node("master", MASTER, ports.master, opts.master_peer.unwrap_or(ports.proxy_m), "master", 0);
+        let slave = node("slave", SLAVE, ports.slave, ports.proxy_s, "slave", 1, opts.slave_flags);
+        let master = node("master", MASTER, ports.master, opts.master_peer.unwrap_or(ports.proxy_m), "master", 0, &[]);
         Trio { start_ms, proxy, slave, master }
     }
 
@@ -252,12 +255,23 @@ impl Trio {
 
 /// A master and a slave connected directly (no proxy), t = 0 at `start_ms`: `(master, slave)`.
 pub fn start_direct(scenario: &Path, out: &Path, duration: f64, start_ms: u64) -> (Proc, Proc) {
+    start_direct_with(scenario, out, duration, start_ms, &[])
+}
+
+/// [`start_direct`] with `slave_flags` appended to the slave's.
+pub fn start_direct_with(
+    scenario: &Path,
+    out: &Path,
+    duration: f64,
+    start_ms: u64,
+    slave_flags: &[&str],
+) -> (Proc, Proc) {
     let [m, s] = free_addrs(2)[..] else { unreachable!("two addresses") };
-    let node = |name, exe, bind, peer, cpu| {
-        let args = node_args(scenario, bind, peer, &out.join(name), duration, start_ms, cpu, &[]);
+    let node = |name, exe, bind, peer, cpu, flags: &[&str]| {
+        let args = node_args(scenario, bind, peer, &out.join(name), duration, start_ms, cpu, flags);
         Proc::spawn(name, exe, &args, &out.join(format!("{name}.log")))
     };
-    let slave = node("slave", SLAVE, s, m, 1);
-    let master = node("master", MASTER, m, s, 0);
+    let slave = node("slave", SLAVE, s, m, 1, slave_flags);
+    let master = node("master", MASTER, m, s, 0, &[]);
     (master, slave)
 }

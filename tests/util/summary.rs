@@ -135,6 +135,11 @@ impl NodeSummary {
         &self.node.tick
     }
 
+    /// The external plant's bridge (`None`: the built-in plant).
+    pub fn plant(&self) -> Option<&teleop_node::PlantSummary> {
+        self.tick().plant.as_ref()
+    }
+
     /// The rate the node ran at (the scenario's, or `--rate-hz`).
     pub fn rate_hz(&self) -> f64 {
         self.node.rate_hz

@@ -552,6 +552,26 @@ fn report(dir: &Path) -> Result<String, Failure> {
             let _ = writeln!(t, "{name:<34} {:>26} {:>26}", cell(&master), cell(&slave));
         }
     }
+    // An external plant's bridge (PLANT-BRIDGE.md, "Counters"): where it ran, how it answered.
+    if [&master, &slave].iter().any(|s| s.get().is_some_and(|s| s.tick.plant.is_some())) {
+        type Plant = fn(&teleop_node::PlantSummary) -> String;
+        let plant_rows: [(&str, Plant); 6] = [
+            ("plant: external at", |p| p.address.clone()),
+            ("plant: commands / replies used", |p| format!("{} / {}", p.counters.commands_sent, p.counters.replies)),
+            ("plant: missing / late", |p| format!("{} / {}", p.counters.missing, p.counters.late)),
+            ("plant: losses / recoveries", |p| format!("{} / {}", p.counters.losses, p.counters.recoveries)),
+            ("plant: round trip p50 / p99 (us)", |p| {
+                format!("{} / {}", num(p.round_trip_us.p50), num(p.round_trip_us.p99))
+            }),
+            ("plant: bridge at the end", |p| p.final_phase.clone()),
+        ];
+        for (name, f) in plant_rows {
+            let cell = |s: &Loaded<NodeSummary>| {
+                s.get().map_or("-".into(), |s| s.tick.plant.as_ref().map_or("built-in".into(), f))
+            };
+            let _ = writeln!(t, "{name:<34} {:>26} {:>26}", cell(&master), cell(&slave));
+        }
+    }
     match &sim {
         Loaded::Read(s) => {
             let _ = writeln!(
