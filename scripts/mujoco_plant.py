@@ -7,7 +7,8 @@ document's "Layout" and "Checks" sections; the server follows "Handshake" and "T
 
 Usage:
     python3 scripts/mujoco_plant.py MODEL --listen 127.0.0.1:PORT [--rate-hz 500] [--substeps 4]
-        [--joint-names a,b,c] [--q0 x,y,z] [--late-every K] [--once] [--fix-inertia] ...
+        [--serve a,b,c] [--joint-names a,b,c] [--q0 x,y,z] [--late-every K] [--once]
+        [--fix-inertia] ...
     python3 scripts/mujoco_plant.py --self-test [--doc PLANT-BRIDGE.md]
 
 Example (the project's robots):
@@ -15,11 +16,28 @@ Example (the project's robots):
         --fix-inertia --q0 0.5,0.3
 MuJoCo 4.2 refuses robots/planar-2link.urdf (rod inertia 0 about its own axis) and
 robots/panda.urdf (panda_link4's tensor violates A + B >= C); --fix-inertia repairs them in memory
-and prints the change. robots/ur5e.urdf loads as is.
+and prints the change. robots/ur5e.urdf loads as is. The built-in PHANToM Premium 1.5A as a
+closed chain (serves j1, j2, j3, the built-in robot's joints; see robots/README.md):
+    python3 scripts/mujoco_plant.py robots/phantom-1.5a.xml --listen 127.0.0.1:9870 \
+        --q0 0.1,0.1,-0.1
 
-MODEL is an MJCF (.xml) or URDF (.urdf) file MuJoCo loads. The served joints are the model's
-hinge and slide joints in MuJoCo's order (depth first: base to tip for a serial chain). The
-self-test needs neither MuJoCo nor numpy.
+MODEL is an MJCF (.xml) or URDF (.urdf) file MuJoCo loads. The served joints are, in this order
+of precedence:
+  - the joints --serve names, in its order (hinge or slide joints of the model);
+  - the joints of the model's motors, in actuator order: an actuator with a joint transmission,
+    a fixed gain, no bias and no activation dynamics (what MJCF's <motor> compiles to) on a
+    hinge or slide joint. Other actuators are listed in the summary and not used (their ctrl
+    stays 0);
+  - with no such actuator (a URDF has none), every hinge and slide joint in MuJoCo's order
+    (depth first: base to tip for a serial chain).
+Either way the bridge's effort goes to qfrc_applied of the served dofs (the motors' gear and
+ranges play no part) and a reply carries their qpos and qvel. The other joints, e.g. the passive
+joints of a closed chain, are simulated and not served; when the model has equality
+constraints, each reset (and --q0) sets the joints not served so that the constraints hold at
+the served positions (the summary prints the residual). --armature and --no-joint-friction
+change the served dofs only (--no-joint-friction also zeroes the friction and damping of fixed
+tendons of a single served joint, which a model may use for more friction rows), and --armature
+replaces the file's armature. The self-test needs neither MuJoCo nor numpy.
 
 The plant's own rules (PLANT-BRIDGE.md, "Checks" and "Handshake"), as counted here: a session
 is alive while a datagram of it arrived within --session-timeout seconds (1 s, the document's
@@ -491,9 +509,91 @@ def _repair_inertia(spec, log):
     return changes
 
 
+def _is_hinge_or_slide(model, j):
+    import mujoco
+    return int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE),
+                                      int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+def _served_joints(model, path, serve=None):
+    """The joints served, as (joint ids, how they were chosen, actuators not used for it).
+
+    `serve` (a list of joint names): those, in that order. Otherwise the joints of the model's
+    motors (an actuator on a joint with a fixed gain and neither bias nor activation dynamics,
+    which is what MJCF's <motor> compiles to) in actuator order; otherwise, with no such
+    actuator, every hinge and slide joint in MuJoCo's order.
+    """
+    import mujoco
+    if serve is not None:
+        served = []
+        for name in serve:
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise SystemExit("mujoco_plant: --serve names %r, %s has no such joint"
+                                 % (name, path))
+            if not _is_hinge_or_slide(model, j):
+                raise SystemExit("mujoco_plant: --serve names %r, which is not a hinge or slide "
+                                 "joint" % name)
+            if j in served:
+                raise SystemExit("mujoco_plant: --serve names %r twice" % name)
+            served.append(j)
+        return served, "--serve", []
+    served, unused = [], []
+    for a in range(model.nu):
+        name = model.actuator(a).name or "#%d" % a
+        motor = (int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+                 and int(model.actuator_gaintype[a]) == int(mujoco.mjtGain.mjGAIN_FIXED)
+                 and int(model.actuator_biastype[a]) == int(mujoco.mjtBias.mjBIAS_NONE)
+                 and int(model.actuator_dyntype[a]) == int(mujoco.mjtDyn.mjDYN_NONE))
+        j = int(model.actuator_trnid[a, 0])
+        if not motor or not _is_hinge_or_slide(model, j):
+            unused.append(name)
+            continue
+        if j in served:
+            raise SystemExit("mujoco_plant: motors %s both act on joint %r (use --serve)"
+                             % (name, model.joint(j).name))
+        served.append(j)
+    if served:
+        return served, "the model's motors, in actuator order", unused
+    served = [j for j in range(model.njnt) if _is_hinge_or_slide(model, j)]
+    if not served:
+        raise SystemExit("mujoco_plant: %s has no hinge or slide joint" % path)
+    return served, "every hinge and slide joint (no motors), in MuJoCo's order", unused
+
+
+def _satisfy_equalities(mj, np, model, data, served_dofs, iterations=50, tol=1e-12):
+    """Move the joints that are not served so that the model's active equality constraints
+    hold at the served joints' positions (Gauss-Newton on the constraint residual). A closed
+    chain's passive joints thus follow --q0. Returns the largest residual left (0 without
+    equality constraints)."""
+    eq_type = int(mj.mjtConstraint.mjCNSTR_EQUALITY)
+    free = np.ones(model.nv, dtype=bool)
+    free[served_dofs] = False
+    worst = 0.0
+    for _ in range(iterations):
+        mj.mj_forward(model, data)
+        rows = np.flatnonzero(data.efc_type[:data.nefc] == eq_type)
+        if rows.size == 0:
+            return 0.0
+        pos = np.array(data.efc_pos[rows])
+        worst = float(np.max(np.abs(pos)))
+        if worst <= tol or not free.any():
+            break
+        if mj.mj_isSparse(model):
+            jac = np.zeros((data.nefc, model.nv))
+            mj.mju_sparse2dense(jac, data.efc_J, data.efc_J_rownnz, data.efc_J_rowadr,
+                                data.efc_J_colind)
+        else:
+            jac = np.array(data.efc_J[:data.nefc * model.nv]).reshape(data.nefc, model.nv)
+        step = np.zeros(model.nv)
+        step[free] = -np.linalg.lstsq(jac[rows][:, free], pos, rcond=None)[0]
+        mj.mj_integratePos(model, data.qpos, step, 1.0)
+    return worst
+
+
 class MujocoPlant:
     def __init__(self, path, period_ns, substeps, joint_names=None, q0=None, fix_inertia=False,
-                 armature=None, no_joint_friction=False, log=print):
+                 armature=None, no_joint_friction=False, log=print, serve=None):
         import mujoco
         import numpy as np
         self.mj = mujoco
@@ -516,13 +616,7 @@ class MujocoPlant:
             raise SystemExit("mujoco_plant: MuJoCo cannot compile %s: %s%s" % (path, e, hint))
         self.file_timestep = model.opt.timestep
         model.opt.timestep = period_ns * 1e-9 / substeps
-        served = []
-        for j in range(model.njnt):
-            if int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE),
-                                          int(mujoco.mjtJoint.mjJNT_SLIDE)):
-                served.append(j)
-        if not served:
-            raise SystemExit("mujoco_plant: %s has no hinge or slide joint" % path)
+        served, self.served_from, self.unused_actuators = _served_joints(model, path, serve)
         names = [model.joint(j).name for j in served]
         if joint_names is not None:
             if len(joint_names) != len(served):
@@ -546,9 +640,20 @@ class MujocoPlant:
         self.dadr = np.array([model.jnt_dofadr[j] for j in served])
         if armature is not None:
             model.dof_armature[self.dadr] = armature
+        # Fixed tendons of one served joint each: friction or damping of that joint given as a
+        # tendon's (a joint has one frictionloss; more rows build other friction laws).
+        self.joint_tendons = []
+        for t in range(model.ntendon):
+            adr, num = int(model.tendon_adr[t]), int(model.tendon_num[t])
+            if (num == 1 and int(model.wrap_type[adr]) == int(mujoco.mjtWrap.mjWRAP_JOINT)
+                    and int(model.wrap_objid[adr]) in served):
+                self.joint_tendons.append((t, served.index(int(model.wrap_objid[adr]))))
         if no_joint_friction:
             model.dof_damping[self.dadr] = 0.0
             model.dof_frictionloss[self.dadr] = 0.0
+            for t, _ in self.joint_tendons:
+                model.tendon_damping[t] = 0.0
+                model.tendon_frictionloss[t] = 0.0
         self.q0 = None
         if q0 is not None:
             if len(q0) != self.joints:
@@ -563,6 +668,8 @@ class MujocoPlant:
         mj.mj_resetData(self.model, self.data)
         if self.q0 is not None:
             self.data.qpos[self.qadr] = self.q0
+        # A closed chain (equality constraints): its other joints follow the served ones.
+        self.eq_residual = _satisfy_equalities(mj, self.np, self.model, self.data, self.dadr)
         mj.mj_forward(self.model, self.data)
         self.time_ns = 0
         self.applied = self.np.zeros(self.joints)
@@ -611,7 +718,7 @@ class MujocoPlant:
                                                    mj.mjtIntegrator(m.opt.integrator).name))
         log("  timestep: file %g s, used %g s = period %d ns / %d substeps"
             % (self.file_timestep, m.opt.timestep, self.period_ns, self.substeps))
-        log("  served joints (base to tip): %d" % self.joints)
+        log("  served joints: %d, %s" % (self.joints, self.served_from))
         for k, j in enumerate(self.served):
             dof = self.dadr[k]
             rng = ("[%g, %g]" % tuple(m.jnt_range[j])) if m.jnt_limited[j] else "unlimited"
@@ -619,9 +726,23 @@ class MujocoPlant:
                 % (k + 1, self.names[k], mj.mjtJoint(m.jnt_type[j]).name[6:].lower(), rng,
                    m.dof_damping[dof], m.dof_frictionloss[dof], m.dof_armature[dof],
                    self.data.qpos[self.qadr[k]]))
-        others = [m.joint(j).name or "#%d" % j for j in range(m.njnt) if j not in self.served]
+        for t, k in self.joint_tendons:
+            if m.tendon_frictionloss[t] or m.tendon_damping[t]:
+                log("      on %s, tendon %s: damping %g frictionloss %g"
+                    % (self.names[k], m.tendon(t).name or "#%d" % t, m.tendon_damping[t],
+                       m.tendon_frictionloss[t]))
+        others = ["%s (%s)" % (m.joint(j).name or "#%d" % j,
+                               mj.mjtJoint(m.jnt_type[j]).name[6:].lower())
+                  for j in range(m.njnt) if j not in self.served]
         if others:
-            log("  not served (free/ball joints): %s" % ", ".join(others))
+            log("  not served: %s" % ", ".join(others))
+        if m.neq:
+            log("  %d equality constraints; the joints not served are set to satisfy them "
+                "(residual %.3g%s)" % (m.neq, self.eq_residual,
+                                       "" if self.eq_residual < 1e-9 else ": NOT satisfied"))
+        if self.unused_actuators:
+            log("  actuators not used to choose the served joints (their ctrl stays 0): %s"
+                % ", ".join(self.unused_actuators))
 
 
 # --------------------------------------------------------------------------------------------
@@ -984,6 +1105,9 @@ def main(argv=None):
     ap.add_argument("--rate-hz", type=float, default=500.0,
                     help="the rate served; a hello with another period_ns is refused (3)")
     ap.add_argument("--substeps", type=int, default=4, help="mj_step calls per period")
+    ap.add_argument("--serve", metavar="NAMES",
+                    help="comma-separated joints to serve, in that order (default: the joints of "
+                    "the model's motors, or every hinge and slide joint if it has none)")
     ap.add_argument("--joint-names", help="comma-separated names replacing the model's")
     ap.add_argument("--q0", type=_csv_floats, help="initial positions, comma-separated")
     ap.add_argument("--late-every", type=int, default=0, metavar="K",
@@ -997,7 +1121,8 @@ def main(argv=None):
                     help="repair, in memory, inertias MuJoCo refuses (prints the changes)")
     ap.add_argument("--armature", type=float, help="set every served dof's armature (kg m^2)")
     ap.add_argument("--no-joint-friction", action="store_true",
-                    help="zero the served dofs' damping and frictionloss from the file")
+                    help="zero the served dofs' damping and frictionloss from the file (and "
+                    "those of fixed tendons of one served joint)")
     ap.add_argument("--quiet", action="store_true", help="no per-session log lines")
     ap.add_argument("--self-test", action="store_true",
                     help="check the encoder/decoder against PLANT-BRIDGE.md (no MuJoCo)")
@@ -1019,8 +1144,9 @@ def main(argv=None):
         sys.stderr.flush()
 
     names = args.joint_names.split(",") if args.joint_names else None
+    serve = args.serve.split(",") if args.serve else None
     plant = MujocoPlant(args.model, period_ns, args.substeps, names, args.q0, args.fix_inertia,
-                        args.armature, args.no_joint_friction, log)
+                        args.armature, args.no_joint_friction, log, serve)
     server = Server(plant, period_ns, args.session_timeout, args.late_every, args.once,
                     (lambda msg: None) if args.quiet else (lambda msg: log("mujoco_plant: " + msg)))
     if args.reset:
