@@ -1111,7 +1111,8 @@ def main(argv=None):
     ap.add_argument("--joint-names", help="comma-separated names replacing the model's")
     ap.add_argument("--q0", type=_csv_floats, help="initial positions, comma-separated")
     ap.add_argument("--late-every", type=int, default=0, metavar="K",
-                    help="answer every K-th command only after 1.5 periods")
+                    help="answer every K-th command only after 1.5 periods (serving the "
+                    "commands that come meanwhile on time)")
     ap.add_argument("--once", action="store_true", help="exit 0 after the first bye")
     ap.add_argument("--session-timeout", type=float, default=1.0, metavar="S",
                     help="a session silent for S seconds is no longer alive (default 1)")
@@ -1174,8 +1175,19 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, stop)
 
     code = 0
+    # Replies held back by --late-every: (due, reply, peer), sent when due while the plant goes
+    # on serving the commands that come meanwhile (a late reply delays nothing else).
+    pending = []
     try:
         while not server.done:
+            now = time.monotonic()
+            while pending and pending[0][0] <= now:
+                _, reply, to = pending.pop(0)
+                try:
+                    sock.sendto(reply, to)
+                except OSError:
+                    server.counters["send_errors"] += 1
+            sock.settimeout(max(1e-4, pending[0][0] - now) if pending else 0.2)
             try:
                 data, peer = sock.recvfrom(65536)
             except socket.timeout:
@@ -1193,7 +1205,9 @@ def main(argv=None):
                 log("mujoco_plant: internal error (datagram dropped):\n" + traceback.format_exc())
                 continue
             if delay:
-                time.sleep(delay)
+                pending.extend((time.monotonic() + delay, reply, peer) for reply in replies)
+                pending.sort(key=lambda p: p[0])
+                continue
             for reply in replies:
                 try:
                     sock.sendto(reply, peer)

@@ -83,9 +83,9 @@ impl<const N: usize> Receiver<N> {
         Receiver { socket, endpoint, slot, rx: [0; MAX_DATAGRAM] }
     }
 
-    /// Read one datagram (waiting as the socket is set to), judge it at `now_ns()` and publish
-    /// the snapshot. False when there was none to read (timeout, would block, or an ICMP error
-    /// of an earlier send, which carries no datagram).
+    /// Read one datagram, if one waits (the socket is non-blocking), judge it at `now_ns()` and
+    /// publish the snapshot. False when there was none to read (would block, or an ICMP error of
+    /// an earlier send, which carries no datagram).
     pub fn receive_one(&mut self, now_ns: impl FnOnce() -> u64) -> bool {
         match self.socket.recv_from(&mut self.rx) {
             Ok((len, from)) => {
@@ -100,13 +100,14 @@ impl<const N: usize> Receiver<N> {
     }
 
     /// The thread's loop: every datagram until `stop`, at the instants of `clock`. Returns the
-    /// endpoint (its counters go to the summary).
+    /// endpoint (its counters go to the summary). The socket is non-blocking (the tick's handle
+    /// made it so, for both), so between datagrams the thread waits in `poll`, at most
+    /// [`RECEIVE_TIMEOUT`] before it looks at `stop` again.
     pub fn run(mut self, clock: &impl Clock, stop: &AtomicBool) -> Endpoint<N> {
-        if self.socket.set_read_timeout(Some(RECEIVE_TIMEOUT)).is_err() {
-            tracing::warn!("cannot set the receive timeout; the receiver thread stops only with a datagram");
-        }
         while !stop.load(Ordering::Relaxed) {
-            self.receive_one(|| clock.now_ns());
+            if !self.receive_one(|| clock.now_ns()) {
+                teleop_rt::udp::wait_readable(&self.socket, RECEIVE_TIMEOUT);
+            }
         }
         self.endpoint
     }
@@ -125,7 +126,7 @@ pub struct Link {
 
 impl Link {
     /// Wrap a handle of the node's socket (set non-blocking here: the tick never waits on a
-    /// send).
+    /// send; the receiver's handle shares the flag and waits in `poll`, [`Receiver::run`]).
     pub fn new(socket: UdpSocket) -> std::io::Result<Self> {
         socket.set_nonblocking(true)?;
         Ok(Link { socket })

@@ -217,8 +217,8 @@ impl PlantReceiver {
         PlantReceiver { socket, queue, dropped, buf: PlantDatagram { at_ns: 0, len: 0, bytes: [0; wire::MAX_LEN] } }
     }
 
-    /// Read one datagram (waiting as the socket is set to) and queue it, stamped `now_ns()`.
-    /// False when there was none to read.
+    /// Read one datagram, if one waits, and queue it, stamped `now_ns()`. False when there was
+    /// none to read.
     pub fn receive_one(&mut self, now_ns: impl FnOnce() -> u64) -> bool {
         match self.socket.recv(&mut self.buf.bytes) {
             Ok(len) => {
@@ -235,21 +235,19 @@ impl PlantReceiver {
     }
 
     /// Drop what waits in the socket (the answers to the hellos that kept the session alive
-    /// before the first tick).
+    /// before the first tick). The socket is non-blocking ([`crate::node::PlantIo::new`]).
     pub fn discard_queued(&mut self) {
-        if self.socket.set_nonblocking(true).is_ok() {
-            while self.socket.recv(&mut self.buf.bytes).is_ok() {}
-            let _ = self.socket.set_nonblocking(false);
-        }
+        while self.socket.recv(&mut self.buf.bytes).is_ok() {}
     }
 
-    /// The thread's loop until `stop`, at the instants of `clock`.
+    /// The thread's loop until `stop`, at the instants of `clock`. The socket is non-blocking
+    /// (the tick's handle made it so, for both): between datagrams the thread waits in `poll`,
+    /// at most [`crate::link::RECEIVE_TIMEOUT`] before it looks at `stop` again.
     pub fn run(mut self, clock: &impl teleop_rt::Clock, stop: &std::sync::atomic::AtomicBool) {
-        if self.socket.set_read_timeout(Some(crate::link::RECEIVE_TIMEOUT)).is_err() {
-            tracing::warn!("cannot set the plant socket's receive timeout; its thread stops only with a datagram");
-        }
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            self.receive_one(|| clock.now_ns());
+            if !self.receive_one(|| clock.now_ns()) {
+                teleop_rt::udp::wait_readable(&self.socket, crate::link::RECEIVE_TIMEOUT);
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! UDP socket settings the executables share: one `setsockopt` wrapper for `SOL_SOCKET`
 //! integer options (the receive stamps of [`crate::rxstamp`], a node's receive buffer), and the
-//! kernel's count of the datagrams it dropped at a socket.
+//! kernel's count of the datagrams it dropped at a socket, and the wait for a datagram of a
+//! receiver thread.
 
 use std::io;
 use std::mem::size_of;
@@ -25,6 +26,18 @@ pub fn set_option(socket: &UdpSocket, option: libc::c_int, value: libc::c_int) -
     } else {
         Err(io::Error::last_os_error())
     }
+}
+
+/// Wait until `socket` has a datagram (or an error, such as an ICMP report of an earlier send) to
+/// read, at most `timeout`; whether it has. The handles of one socket share its non-blocking
+/// flag (a `try_clone` is a `dup`), so a receiver thread whose socket the tick's handle made
+/// non-blocking waits here, not in `recv`, which would return at once and spin.
+pub fn wait_readable(socket: &UdpSocket, timeout: std::time::Duration) -> bool {
+    let mut fd = libc::pollfd { fd: socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    let ms = libc::c_int::try_from(timeout.as_millis()).unwrap_or(libc::c_int::MAX);
+    // SAFETY: one live `pollfd` of the open socket `socket` borrows for the call, count 1.
+    let r = unsafe { libc::poll(&mut fd, 1, ms) };
+    r > 0
 }
 
 /// Ask the kernel for a receive buffer of `bytes` on `socket` (`SO_RCVBUFFORCE` where permitted,

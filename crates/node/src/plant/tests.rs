@@ -64,7 +64,7 @@ impl Slave {
         let mut link = PlantLink::<3>::new(cfg, BRIDGE_SESSION).expect("valid");
         let mut buf = [0u8; wire::MAX_LEN];
         assert_eq!(link.poll_hello(0, &mut buf).expect("encodes").map(|n| n > 0), Some(true));
-        let (q, qd) = plant_state(u64::MAX.wrapping_add(0)); // any state: the welcome's
+        let (q, qd) = plant_state(u64::MAX); // any state: the welcome's
         let header = Header { kind: PlantKind::Welcome, joints: 3, session: BRIDGE_SESSION, seq: 0, time_ns: 0 };
         let n = wire::encode_welcome(&mut buf, header, PERIOD_NS, &["j1", "j2", "j3"], &q, &qd, &[0.0; 3])
             .expect("encodes");
@@ -74,7 +74,7 @@ impl Slave {
     }
 
     /// The master's state datagram of this tick (the link stays fresh).
-    fn from_master(&mut self) {
+    fn hear_the_master(&mut self) {
         let msg =
             StateMessage::new(Kind::MasterState, MASTER_SESSION, self.k, self.k * PERIOD_NS, &[0.0; 3], &[0.0; 3])
                 .expect("valid")
@@ -95,7 +95,7 @@ impl Slave {
     }
 
     fn tick(&mut self) -> TickOut {
-        self.from_master();
+        self.hear_the_master();
         let slot = TickSlot { index: self.k, deadline_ns: self.k * PERIOD_NS, lateness_ns: 1_000, skipped: 0 };
         let out = self.core.tick_inline(slot, self.k * PERIOD_NS + 1_000, &mut self.tx);
         self.k += 1;
