@@ -7,7 +7,7 @@ document's "Layout" and "Checks" sections; the server follows "Handshake" and "T
 
 Usage:
     python3 scripts/mujoco_plant.py MODEL --listen 127.0.0.1:PORT [--rate-hz 500] [--substeps 4]
-        [--serve a,b,c] [--joint-names a,b,c] [--q0 x,y,z] [--late-every K] [--once]
+        [--serve a,b,c] [--joint-names a,b,c] [--q0 x,y,z] [--late-every K] [--once] [--no-gravity]
         [--fix-inertia] ...
     python3 scripts/mujoco_plant.py --self-test [--doc PLANT-BRIDGE.md]
 
@@ -1124,6 +1124,9 @@ def main(argv=None):
     ap.add_argument("--no-joint-friction", action="store_true",
                     help="zero the served dofs' damping and frictionloss from the file (and "
                     "those of fixed tendons of one served joint)")
+    ap.add_argument("--no-gravity", action="store_true",
+                    help="switch the model's gravity off (a robot whose drives compensate its "
+                    "gravity, as a scenario's robot.gravity_compensated says)")
     ap.add_argument("--quiet", action="store_true", help="no per-session log lines")
     ap.add_argument("--self-test", action="store_true",
                     help="check the encoder/decoder against PLANT-BRIDGE.md (no MuJoCo)")
@@ -1148,6 +1151,10 @@ def main(argv=None):
     serve = args.serve.split(",") if args.serve else None
     plant = MujocoPlant(args.model, period_ns, args.substeps, names, args.q0, args.fix_inertia,
                         args.armature, args.no_joint_friction, log, serve)
+    if args.no_gravity:
+        plant.model.opt.gravity[:] = 0.0
+        plant.reset()
+        log("mujoco_plant: gravity off (--no-gravity)")
     server = Server(plant, period_ns, args.session_timeout, args.late_every, args.once,
                     (lambda msg: None) if args.quiet else (lambda msg: log("mujoco_plant: " + msg)))
     if args.reset:

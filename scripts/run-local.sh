@@ -18,7 +18,8 @@
 # scripts/mujoco_plant.py serves PLANT_MODEL, default robots/phantom-1.5a.xml, on UDP port
 # PORT_BASE+4 through the plant bridge, PLANT-BRIDGE.md; its log is <out_dir>/plant.log; PYTHON
 # is the interpreter with the `mujoco` package, default target/venv/bin/python if there, else
-# python3).
+# python3; PLANT_FLAGS, more flags for it, e.g. "--no-gravity --armature 0.1" for a URDF arm of a
+# gravity-compensated scenario).
 set -euo pipefail
 
 if [ $# -ne 3 ]; then
@@ -100,7 +101,7 @@ if [ -n "${plant_port:-}" ]; then
     plant_rate=${RATE_HZ:-$("$py" -c 'import sys, tomllib; print(tomllib.load(open(sys.argv[1], "rb"))["rate_hz"])' "$scenario")}
     echo "== the slave's robot in MuJoCo: $plant_model on 127.0.0.1:$plant_port (log $out/plant.log)"
     "$py" "$root/scripts/mujoco_plant.py" "$plant_model" --listen "127.0.0.1:$plant_port" --rate-hz "$plant_rate" \
-        --q0 "$q0" --once >"$out/plant.log" 2>&1 &
+        --q0 "$q0" --once ${PLANT_FLAGS:-} >"$out/plant.log" 2>&1 &
     plant_pid=$!
     plant_args=(--plant "external:127.0.0.1:$plant_port")
 fi
