@@ -8,6 +8,9 @@
 # package (`pip install ./python`, compiled with the tests' `ci` profile so that it reuses their
 # build), and `mujoco` for the plant bridge's MuJoCo plant (scripts/mujoco_plant.py). Needs the
 # Rust toolchain and Python 3 with pip and venv.
+#
+# `scripts/test.sh --install-only` makes the environment and installs the packages, then stops
+# (.ci/run starts it first, so that the downloads overlap the lints).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/venv
@@ -19,10 +22,15 @@ export VIRTUAL_ENV="$PWD/$venv"
 export PATH="$VIRTUAL_ENV/bin:$PATH"
 pip() { python -m pip --disable-pip-version-check "$@"; }
 imports='import mcap.reader, pinocchio, numpy, pytest, pandas, mujoco, maturin'
+packages=(mcap pin numpy pytest pandas mujoco 'maturin>=1.9,<2')
+if [ "${1:-}" = --install-only ]; then
+    python -c "$imports" 2>/dev/null || pip install --quiet "${packages[@]}"
+    exit 0
+fi
 # The downloads run while the tests compile (the packages are needed only to run them).
 installing=
 if ! python -c "$imports" 2>/dev/null; then
-    pip install --quiet mcap pin numpy pytest pandas mujoco 'maturin>=1.9,<2' &
+    pip install --quiet "${packages[@]}" &
     installing=$!
 fi
 cargo test --workspace --profile ci --no-run
