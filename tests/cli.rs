@@ -181,6 +181,22 @@ fn bad_config_exits_2_with_one_message() {
     assert!(r.stdout.trim().is_empty(), "nothing on stdout: {}", r.stdout);
 }
 
+/// A scenario whose slave runs in another process (`[slave.plant]`, PLANT-BRIDGE.md) is refused
+/// by the simulation, which integrates the built-in model: exit 2, the field named, no output.
+#[test]
+fn sim_refuses_a_scenario_with_an_external_plant() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(config("comparison")).expect("read");
+    let path = tmp.path().join("external.toml");
+    std::fs::write(&path, format!("{text}\n[slave.plant]\nkind = \"external\"\naddress = \"127.0.0.1:9870\"\n"))
+        .expect("write");
+    let out = tmp.path().join("out");
+    let r = teleop(["sim", &path_str(&path), "--duration", "1", "--out", &path_str(&out)]);
+    r.expect_code(2);
+    assert!(r.stderr.contains("field `slave.plant`") && r.stderr.contains("only in the nodes"), "{}", r.stderr);
+    assert!(!out.join("summary.json").exists(), "nothing ran");
+}
+
 #[test]
 fn bad_config_message_names_the_dotted_field() {
     let tmp = tempfile::tempdir().unwrap();
