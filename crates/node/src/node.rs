@@ -89,7 +89,6 @@ pub struct PlantIo {
     queue: Receiver<PlantDatagram>,
     /// The hello the plant welcomed, sent again to keep the session alive until the first tick.
     hello: Vec<u8>,
-    send_errors: u64,
 }
 
 impl PlantIo {
@@ -98,7 +97,7 @@ impl PlantIo {
     /// start.
     pub fn new(socket: UdpSocket, queue: Receiver<PlantDatagram>, hello: Vec<u8>) -> std::io::Result<Self> {
         socket.set_nonblocking(true)?;
-        Ok(PlantIo { socket, queue, hello, send_errors: 0 })
+        Ok(PlantIo { socket, queue, hello })
     }
 }
 
@@ -180,10 +179,9 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
         }
         let heard = self.heard.try_take().unwrap_or_else(|| self.core.heard().without_news());
         let out = self.core.tick(slot, now_ns, heard, &mut self.tx);
-        if let (Some(p), Some(d)) = (&mut self.plant, self.core.plant_datagram()) {
-            if p.socket.send(d).is_err() {
-                p.send_errors += 1;
-            }
+        if let (Some(p), Some(d)) = (&self.plant, self.core.plant_datagram()) {
+            let delivered = p.socket.send(d).is_ok();
+            self.core.record_plant_send(delivered);
         }
         if let Some(t) = out.transmit {
             let delivered = self.link.send(&self.tx[..t.len], t.destination);
@@ -202,11 +200,7 @@ impl<const N: usize, R: RobotKind<N>> NodeTick<N, R> {
     /// The summary's tracking and timing part, with the receiving half's counters (allocates:
     /// call it after the run).
     pub fn summary(&self, endpoint: &Endpoint<N>) -> crate::summary::TickSummary {
-        let mut s = self.core.summary(Some(endpoint), self.rows.dropped(), self.dropped_events);
-        if let (Some(summary), Some(io)) = (&mut s.plant, &self.plant) {
-            summary.send_errors = io.send_errors;
-        }
-        s
+        self.core.summary(Some(endpoint), self.rows.dropped(), self.dropped_events)
     }
 }
 

@@ -56,6 +56,7 @@ pub struct ExternalPlant<const N: usize> {
     tx: [u8; wire::MAX_LEN],
     tx_len: usize,
     encode_errors: u64,
+    send_errors: u64,
 }
 
 impl<const N: usize> ExternalPlant<N> {
@@ -72,6 +73,7 @@ impl<const N: usize> ExternalPlant<N> {
             tx: [0; wire::MAX_LEN],
             tx_len: 0,
             encode_errors: 0,
+            send_errors: 0,
         }
     }
 
@@ -130,6 +132,14 @@ impl<const N: usize> ExternalPlant<N> {
         &self.tx[..self.tx_len]
     }
 
+    /// Whether the datagram of the last [`ExternalPlant::command`] left (false: the socket
+    /// refused it, the plant's port closed).
+    pub fn record_send(&mut self, delivered: bool) {
+        if !delivered {
+            self.send_errors += 1;
+        }
+    }
+
     /// The bye at the end of a run.
     pub fn bye(&mut self, now_ns: u64) -> &[u8] {
         let len = self.link.bye(now_ns, &mut self.tx).unwrap_or(0);
@@ -140,9 +150,9 @@ impl<const N: usize> ExternalPlant<N> {
         &self.link
     }
 
-    /// The summary's part (allocates: after the run). `queue_dropped`: datagrams the shell's
-    /// receiver dropped because the tick had not taken the ones before.
-    pub fn summary(&self, queue_dropped: u64) -> PlantSummary {
+    /// The summary's part (allocates: after the run). `queue_dropped` is the shell's receiver
+    /// thread's count: 0 here, set by the shell.
+    pub fn summary(&self) -> PlantSummary {
         PlantSummary {
             kind: "external".into(),
             address: self.address.to_string(),
@@ -155,8 +165,8 @@ impl<const N: usize> ExternalPlant<N> {
                 Phase::Running => "running",
             }
             .into(),
-            queue_dropped,
-            send_errors: 0,
+            queue_dropped: 0,
+            send_errors: self.send_errors,
             encode_errors: self.encode_errors,
         }
     }

@@ -260,6 +260,13 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
         self.plant.as_ref().map(|p| p.datagram()).filter(|d| !d.is_empty())
     }
 
+    /// Whether the last [`NodeCore::plant_datagram`] left (a no-op without an external plant).
+    pub fn record_plant_send(&mut self, delivered: bool) {
+        if let Some(p) = &mut self.plant {
+            p.record_send(delivered);
+        }
+    }
+
     /// The external plant, if any.
     pub fn external_plant(&self) -> Option<&ExternalPlant<N>> {
         self.plant.as_ref()
@@ -518,7 +525,7 @@ impl<const N: usize, R: RobotKind<N>> NodeCore<N, R> {
                 reservoir_j: e.reservoir.as_slice().to_vec(),
                 wave_bound: self.side.wave_bound().filter(|b| b.is_finite()),
             }),
-            plant: self.plant.as_ref().map(|p| p.summary(0)),
+            plant: self.plant.as_ref().map(|p| p.summary()),
         }
     }
 }
